@@ -1,0 +1,10 @@
+//! The softbci console: drivers that run the [`softbci_core`] Engine live (real-time timers,
+//! sockets, devices) or offline (virtual clock), the REST + WebSocket API, the embedded web front
+//! end, and the command line.
+//!
+//! **Architecture invariant:** this is the only crate that knows async, HTTP and JSON. Browser JSON
+//! types live only in [`wire`]; core types are never serialized to the browser directly.
+
+pub mod config;
+pub mod http;
+pub mod wire;

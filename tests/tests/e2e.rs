@@ -1,0 +1,6 @@
+//! End-to-end tests of softbci, one binary with one module per scenario.
+
+// Test code: a failed unwrap is a failed test, which is what we want.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod console;
