@@ -14,3 +14,9 @@
 pub use nalgebra;
 
 pub mod rng;
+pub mod control;
+pub mod decode;
+pub mod dsp;
+pub mod estimate;
+pub mod model;
+pub mod sim;

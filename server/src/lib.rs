@@ -6,5 +6,6 @@
 //! types live only in [`wire`]; core types are never serialized to the browser directly.
 
 pub mod config;
+pub mod evaluate;
 pub mod http;
 pub mod wire;

@@ -1,0 +1,1 @@
+//! The Cartesian impedance controller and the actuation inversion.

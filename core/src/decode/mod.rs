@@ -1,0 +1,1 @@
+//! EEG decoding: ICA, log-power features, LDA, training, cross-validation, metrics, ERD/ERS.

@@ -1,0 +1,1 @@
+//! Streaming signal processing for EEG: notch, Butterworth filter bank, resampling, derivations.

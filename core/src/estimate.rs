@@ -1,0 +1,1 @@
+//! State estimation from measurements: causal Savitzky–Golay derivatives for motion capture.

@@ -1,0 +1,1 @@
+//! Simulation: the robot plant, the operational workspace, the simulated participant.
