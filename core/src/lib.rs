@@ -13,10 +13,11 @@
 
 pub use nalgebra;
 
-pub mod rng;
+pub mod bmi;
 pub mod control;
 pub mod decode;
 pub mod dsp;
 pub mod estimate;
 pub mod model;
+pub mod rng;
 pub mod sim;
