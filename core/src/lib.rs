@@ -18,6 +18,7 @@ pub mod control;
 pub mod decode;
 pub mod dsp;
 pub mod estimate;
+pub mod experiment;
 pub mod model;
 pub mod rng;
 pub mod sim;

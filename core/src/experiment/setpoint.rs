@@ -365,7 +365,7 @@ mod tests {
         while t < 10.0 {
             b.record(t, ee(t));
             k += 1;
-            t += if k % 2 == 0 { 0.02 } else { 0.003 };
+            t += if k.is_multiple_of(2) { 0.02 } else { 0.003 };
         }
         let (ra, rb) = (a.report().steps[0], b.report().steps[0]);
         assert!((ra.time_within_s - 6.0).abs() < 0.03, "{ra:?}");
@@ -387,10 +387,10 @@ mod tests {
 
     #[test]
     fn random_sequences_are_seeded_and_skip_failed_rollouts() {
-        let mut calls = 0;
+        let mut calls = 0u32;
         let f = |phi: [f64; 2]| {
             calls += 1;
-            (calls % 3 != 0).then_some([phi[0] * 1e-3, phi[1] * 1e-3])
+            (!calls.is_multiple_of(3)).then_some([phi[0] * 1e-3, phi[1] * 1e-3])
         };
         let a = random_sequence(5, 9, 60.0, 3.49, 0.6, f);
         assert_eq!(a.len(), 9);
