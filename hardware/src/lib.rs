@@ -4,3 +4,7 @@
 //! **Architecture invariant:** drivers here are blocking and runtime-agnostic; they run on named
 //! threads owned by the server. Protocol codecs are pure functions tested without hardware. This
 //! crate knows nothing of HTTP, JSON wire types or async runtimes.
+
+pub mod dynamixel;
+pub mod motor;
+pub mod sink;
