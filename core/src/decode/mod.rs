@@ -1,1 +1,38 @@
-//! EEG decoding: ICA, log-power features, LDA, training, cross-validation, metrics, ERD/ERS.
+//! EEG decoding: ICA, log-power features, LDA, training, cross-validation, metrics, ERD/ERS and
+//! the streaming decoder.
+//!
+//! The flow the Engine uses:
+//! 1. [`train()`] — calibration recordings ([`TrainingRecording`]: 3 derivations at the decoder's
+//!    rate, or raw channels via [`TrainingRecording::from_channels`]) plus [`Cue`]s and a
+//!    [`DecoderConfig`] → a [`TrainedDecoder`] (versioned, serde) and a [`TrainingReport`]
+//!    (both CV reports, metrics, ERD/ERS curves, ICA components with flags; serde).
+//! 2. [`StreamingDecoder::new`] on the model; [`StreamingDecoder::push`] per EEG chunk →
+//!    one [`DecodedWindow`] per hop with both classifiers' [`ClassifierOutput`]s.
+//!
+//! The front end on its own is [`crate::dsp::FeatureExtractor`].
+//!
+//! **Invariants:** pure and deterministic (seeded ICA); the online decoder and the trainer run
+//! the same front-end code, so training features are exactly the features seen online.
+
+pub mod crossval;
+pub mod erds;
+pub mod ica;
+pub mod lda;
+pub mod metrics;
+pub mod model;
+pub mod stream;
+pub mod train;
+
+pub use crossval::{OpenVibeCv, TrialwiseCv};
+pub use erds::{ErdsConfig, ErdsSeries};
+pub use ica::{ArtifactFlag, ComponentReport, FastIca};
+pub use lda::{Class, ClassifierOutput, FitError, Lda, LdaKind};
+pub use metrics::{BinaryMetrics, ChanceLevel};
+pub use model::{
+    ClassifierModel, IcaModel, MODEL_FORMAT, MODEL_VERSION, ModelError, TrainedDecoder,
+};
+pub use stream::{DecodeError, DecodedWindow, StreamingDecoder};
+pub use train::{
+    ClassifierReport, Cue, CueLabel, CvConfig, DecoderConfig, EpochConfig, ErdsCurve, IcaConfig,
+    IcaRemoval, IcaReport, RecordingSummary, TrainError, TrainingRecording, TrainingReport, train,
+};

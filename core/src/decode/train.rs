@@ -1,0 +1,1015 @@
+//! Training: continuous 3-derivation EEG plus cue events → [`TrainedDecoder`] + [`TrainingReport`].
+//!
+//! Per recording the trainer runs exactly the streaming front end the decoder runs online
+//! (same filters, same state from the first sample), and takes feature windows inside each
+//! cue's epoch: the epoch is `[cue + start, cue + end)` (default −0.2 … +2.3 s, OpenViBE's
+//! stimulation-based epoching), windows of 2 s every hop inside it (9 per trial at 125 Hz),
+//! shifted by the front end's band delay when band alignment is on. An epoch that would start
+//! before the recording or end after it is skipped and reported, as OpenViBE ignores them.
+//!
+//! Both classifiers come out of one call when the cues hold both pairs of classes
+//! (rest/imagery, no-clench/clench); a pair with no cues at all is simply not trained, a pair
+//! with too few trials is an error. Each trained classifier gets both cross-validation reports
+//! (OpenViBE's contiguous folds, honest trial-wise folds), then a final fit on all windows.
+//!
+//! ICA (on by default, as the paper) is fitted once on all calibration data after the notch,
+//! band-passed 1–40 Hz; the flag rule of [`super::ica`] proposes components to remove, the
+//! operator may name others ([`IcaRemoval::Components`]). The fit is seeded, so retraining with
+//! explicit components refers to the same components.
+//!
+//! **Invariants:** training is a deterministic function of its inputs; every error names the
+//! recording (the file, for recordings read from disk) and the problem.
+
+use super::crossval::{OpenVibeCv, TrialwiseCv, WindowSet, openvibe_cv, trialwise_cv};
+use super::erds::{ErdsConfig, ErdsSeries, erds, span_samples};
+use super::ica::{
+    ArtifactFlag, ComponentReport, FastIca, FastIcaOptions, IcaError, component_reports,
+};
+use super::lda::{FitError, Lda, LdaKind};
+use super::model::{ClassifierModel, IcaModel, TrainedDecoder};
+use crate::dsp::{
+    Band, BandKind, Derivation, DspError, FeatureExtractor, Frame, FrontEndConfig, Montage,
+    N_CHANNELS, SosFilter, butter, iirnotch, resample_poly,
+};
+
+/// What a cue asks the participant to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum CueLabel {
+    /// Rest (imagery classifier, negative class).
+    Rest,
+    /// Right-hand motor imagery (imagery classifier, positive class).
+    Imagery,
+    /// Plain EEG, no clench (jaw classifier, negative class).
+    NoClench,
+    /// Jaw clench (jaw classifier, positive class).
+    Clench,
+}
+
+impl CueLabel {
+    /// Lower-case name (`rest`, `imagery`, `no_clench`, `clench`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rest => "rest",
+            Self::Imagery => "imagery",
+            Self::NoClench => "no_clench",
+            Self::Clench => "clench",
+        }
+    }
+
+    /// Parses a class name (`rest`, `imagery`/`mi`, `no_clench`/`none`/`eeg`, `clench`/`jaw`).
+    pub fn parse(text: &str) -> Option<Self> {
+        match text.trim().to_lowercase().replace('-', "_").as_str() {
+            "rest" => Some(Self::Rest),
+            "imagery" | "mi" | "right" => Some(Self::Imagery),
+            "no_clench" | "none" | "noclench" | "eeg" => Some(Self::NoClench),
+            "clench" | "jaw" | "jaw_clench" => Some(Self::Clench),
+            _ => None,
+        }
+    }
+
+    fn classifier(self) -> Which {
+        match self {
+            Self::Rest | Self::Imagery => Which::Imagery,
+            Self::NoClench | Self::Clench => Which::Jaw,
+        }
+    }
+
+    fn is_positive(self) -> bool {
+        matches!(self, Self::Imagery | Self::Clench)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Which {
+    Imagery,
+    Jaw,
+}
+
+/// One cue event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Cue {
+    /// Cue onset, s, on the recording's clock (see [`TrainingRecording::t0_secs`]).
+    pub t_secs: f64,
+    /// What was cued.
+    pub label: CueLabel,
+}
+
+impl Cue {
+    /// A cue at sample index `sample` of a recording that starts at t = 0 and runs at `fs_hz`.
+    pub fn at_sample(sample: usize, fs_hz: f64, label: CueLabel) -> Self {
+        Self {
+            t_secs: sample as f64 / fs_hz,
+            label,
+        }
+    }
+}
+
+/// One continuous calibration recording of the three derivations at the decoder's rate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainingRecording {
+    /// Name used in errors and reports (the file path for recordings read from disk).
+    pub name: String,
+    /// Time of the first sample, s (cue times are on the same clock).
+    pub t0_secs: f64,
+    /// The derivations, µV, at the front end's `fs_hz`.
+    pub samples: Vec<Frame>,
+    /// Cues.
+    pub cues: Vec<Cue>,
+}
+
+impl TrainingRecording {
+    /// Builds a recording from raw channels: derives the bipolar `derivations` from the
+    /// named `channels` and resamples from `fs_in_hz` to `fs_out_hz` (zero-phase polyphase,
+    /// like `scipy.signal.resample_poly`). The recording starts at t = 0.
+    ///
+    /// # Errors
+    /// [`TrainError::Recording`] naming the recording for a missing channel, unequal channel
+    /// lengths, a wrong number of derivations, a NaN/∞ sample or an unsupported rate.
+    pub fn from_channels(
+        name: &str,
+        labels: &[&str],
+        channels: &[&[f64]],
+        fs_in_hz: f64,
+        derivations: &[Derivation],
+        fs_out_hz: f64,
+        cues: Vec<Cue>,
+    ) -> Result<Self, TrainError> {
+        let err = |problem: String| TrainError::Recording {
+            name: name.to_string(),
+            problem,
+        };
+        if derivations.len() != N_CHANNELS {
+            return Err(err(format!(
+                "{} derivations given, the decoder needs exactly {N_CHANNELS}",
+                derivations.len()
+            )));
+        }
+        if labels.len() != channels.len() {
+            return Err(err(format!(
+                "{} labels for {} channels",
+                labels.len(),
+                channels.len()
+            )));
+        }
+        let montage = Montage::resolve(derivations, labels).map_err(|e| err(e.to_string()))?;
+        let mut derived = Vec::with_capacity(N_CHANNELS);
+        for &(p, m) in montage.pairs() {
+            let (a, b) = (channels[p], channels[m]);
+            if a.len() != b.len() {
+                return Err(err(format!(
+                    "channels {:?} and {:?} differ in length ({} vs {})",
+                    labels[p],
+                    labels[m],
+                    a.len(),
+                    b.len()
+                )));
+            }
+            for (ch, data) in [(p, a), (m, b)] {
+                if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                    return Err(TrainError::NonFinite {
+                        recording: name.to_string(),
+                        sample: i,
+                        channel: labels[ch].trim().to_string(),
+                    });
+                }
+            }
+            derived.push(a.iter().zip(b).map(|(u, v)| u - v).collect::<Vec<f64>>());
+        }
+        let (up, down) = crate::dsp::resample::rational_factors(fs_in_hz, fs_out_hz)
+            .map_err(|e| err(e.to_string()))?;
+        let resampled: Vec<Vec<f64>> = derived.iter().map(|x| resample_poly(x, up, down)).collect();
+        let n = resampled.iter().map(Vec::len).min().unwrap_or(0);
+        let samples = (0..n)
+            .map(|i| [resampled[0][i], resampled[1][i], resampled[2][i]])
+            .collect();
+        Ok(Self {
+            name: name.to_string(),
+            t0_secs: 0.0,
+            samples,
+            cues,
+        })
+    }
+}
+
+/// How the components to remove are chosen.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum IcaRemoval {
+    /// Remove what the flag rule flags (default).
+    #[default]
+    Flagged,
+    /// Remove exactly these components (the operator's choice; may be empty).
+    Components(Vec<usize>),
+}
+
+/// ICA settings.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct IcaConfig {
+    /// Fit and apply ICA (the paper: on).
+    pub enabled: bool,
+    /// Which components to remove.
+    pub removal: IcaRemoval,
+    /// Seed of the initial unmixing guess.
+    pub seed: u64,
+    /// Iteration cap.
+    pub max_iter: usize,
+    /// Convergence tolerance.
+    pub tol: f64,
+    /// Band the fit data are filtered to (drift and line noise out), Hz.
+    pub fit_band: Band,
+}
+
+impl Default for IcaConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            removal: IcaRemoval::Flagged,
+            seed: 0,
+            max_iter: 1000,
+            tol: 1e-6,
+            fit_band: Band::new(1.0, 40.0),
+        }
+    }
+}
+
+/// Epoch around each cue, s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct EpochConfig {
+    /// Epoch start relative to the cue, s (OpenViBE: −0.2).
+    pub start_secs: f64,
+    /// Epoch end relative to the cue, s (OpenViBE: +2.3).
+    pub end_secs: f64,
+}
+
+impl Default for EpochConfig {
+    fn default() -> Self {
+        Self {
+            start_secs: -0.2,
+            end_secs: 2.3,
+        }
+    }
+}
+
+/// Cross-validation settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct CvConfig {
+    /// Folds of the honest trial-wise CV (also the minimum trials per class).
+    pub folds: usize,
+    /// Folds of the OpenViBE-compatible CV.
+    pub openvibe_folds: usize,
+}
+
+impl Default for CvConfig {
+    fn default() -> Self {
+        Self {
+            folds: 5,
+            openvibe_folds: 10,
+        }
+    }
+}
+
+/// Everything the decoder is trained with. Defaults follow the spec's first table.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct DecoderConfig {
+    /// Derivation names, e.g. `["FC3-CP3", "FCz-CPz", "FC4-CP4"]` (stored with the model).
+    pub derivations: Vec<String>,
+    /// Notch, bands, order, window, hop, feature kind, alignment.
+    pub front_end: FrontEndConfig,
+    /// ICA on/off and the components removed.
+    pub ica: IcaConfig,
+    /// LDA estimator.
+    pub lda: LdaKind,
+    /// Epoch around each cue.
+    pub epoch: EpochConfig,
+    /// Cross-validation.
+    pub cv: CvConfig,
+    /// ERD/ERS intervals.
+    pub erds: ErdsConfig,
+}
+
+impl DecoderConfig {
+    /// The paper's defaults with the project's three derivations.
+    pub fn paper() -> Self {
+        Self {
+            derivations: ["FC3-CP3", "FCz-CPz", "FC4-CP4"].map(String::from).to_vec(),
+            ..Self::default()
+        }
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`TrainError::Config`] naming the field.
+    pub fn validate(&self) -> Result<(), TrainError> {
+        let bad = |field: &str, problem: String| {
+            Err(TrainError::Config {
+                field: field.to_string(),
+                problem,
+            })
+        };
+        self.front_end.validate().map_err(TrainError::FrontEnd)?;
+        if !(self.epoch.start_secs.is_finite()
+            && self.epoch.end_secs.is_finite()
+            && self.epoch.end_secs > self.epoch.start_secs)
+        {
+            return bad(
+                "epoch",
+                format!(
+                    "[{}, {}] s is not an interval",
+                    self.epoch.start_secs, self.epoch.end_secs
+                ),
+            );
+        }
+        if self.epoch_samples() < self.front_end.window_samples() {
+            return bad(
+                "epoch",
+                format!(
+                    "{} s is shorter than the {} s window",
+                    self.epoch.end_secs - self.epoch.start_secs,
+                    self.front_end.window_secs
+                ),
+            );
+        }
+        if self.cv.folds < 2 {
+            return bad(
+                "cv.folds",
+                format!("needs at least 2, got {}", self.cv.folds),
+            );
+        }
+        if self.cv.openvibe_folds < 2 {
+            return bad(
+                "cv.openvibe_folds",
+                format!("needs at least 2, got {}", self.cv.openvibe_folds),
+            );
+        }
+        if let IcaRemoval::Components(c) = &self.ica.removal
+            && let Some(bad_c) = c.iter().find(|&&i| i >= N_CHANNELS)
+        {
+            return bad(
+                "ica.removal",
+                format!("component {bad_c} does not exist (0..{N_CHANNELS})"),
+            );
+        }
+        if !self.derivations.is_empty() && self.derivations.len() != N_CHANNELS {
+            return bad(
+                "derivations",
+                format!(
+                    "{} given, exactly {N_CHANNELS} needed",
+                    self.derivations.len()
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// Samples per epoch (trunc of the duration, as OpenViBE: 2.5 s → 312 at 125 Hz).
+    pub fn epoch_samples(&self) -> usize {
+        ((self.epoch.end_secs - self.epoch.start_secs) * self.front_end.fs_hz + 1e-9)
+            .floor()
+            .max(0.0) as usize
+    }
+
+    /// Feature windows per trial.
+    pub fn windows_per_trial(&self) -> usize {
+        let (e, w, h) = (
+            self.epoch_samples(),
+            self.front_end.window_samples(),
+            self.front_end.hop_samples().max(1),
+        );
+        if e < w { 0 } else { (e - w) / h + 1 }
+    }
+}
+
+/// Why training failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrainError {
+    /// A configuration value is invalid.
+    #[error("invalid decoder setting `{field}`: {problem}")]
+    Config {
+        /// Field.
+        field: String,
+        /// Problem.
+        problem: String,
+    },
+    /// The front end settings are invalid.
+    #[error(transparent)]
+    FrontEnd(DspError),
+    /// A recording is unusable.
+    #[error("{name}: {problem}")]
+    Recording {
+        /// Recording name (file).
+        name: String,
+        /// Problem.
+        problem: String,
+    },
+    /// A sample is NaN or infinite.
+    #[error("{recording}: sample {sample} of {channel} is not a finite number")]
+    NonFinite {
+        /// Recording name (file).
+        recording: String,
+        /// Sample index.
+        sample: usize,
+        /// Channel or derivation.
+        channel: String,
+    },
+    /// No cue of any trainable class was usable.
+    #[error(
+        "no usable cues in {recordings}: need rest/imagery or no_clench/clench cues whose epochs fit in the recording"
+    )]
+    NoCues {
+        /// Recording names.
+        recordings: String,
+    },
+    /// A class has fewer trials than the cross-validation needs.
+    #[error(
+        "too few trials for the {classifier} classifier: class {class} has {got} usable trials in {recordings}, at least {needed} are needed"
+    )]
+    TooFewTrials {
+        /// `imagery` or `jaw`.
+        classifier: String,
+        /// Class name.
+        class: String,
+        /// Usable trials.
+        got: usize,
+        /// Minimum (the number of CV folds).
+        needed: usize,
+        /// Recording names.
+        recordings: String,
+    },
+    /// The ICA fit failed.
+    #[error("ICA on {recordings}: {source}")]
+    Ica {
+        /// Recording names.
+        recordings: String,
+        /// Cause.
+        source: IcaError,
+    },
+    /// An LDA fit failed.
+    #[error("{classifier} classifier: {source}")]
+    Fit {
+        /// `imagery` or `jaw`.
+        classifier: String,
+        /// Cause.
+        source: FitError,
+    },
+}
+
+/// What happened to one recording.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct RecordingSummary {
+    /// Recording name.
+    pub name: String,
+    /// Samples.
+    pub n_samples: usize,
+    /// Duration, s.
+    pub duration_secs: f64,
+    /// Cues given.
+    pub n_cues: usize,
+    /// Cues whose epoch was used.
+    pub n_used: usize,
+    /// Cues skipped, with the reason.
+    pub skipped: Vec<String>,
+}
+
+/// The ICA part of the report.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct IcaReport {
+    /// Per-component numbers, flags and whether it is removed.
+    pub components: Vec<ComponentReport>,
+    /// Removed components.
+    pub removed: Vec<usize>,
+    /// Samples the ICA was fitted on.
+    pub fit_samples: usize,
+    /// Iterations used.
+    pub n_iter: usize,
+    /// Whether FastICA converged.
+    pub converged: bool,
+}
+
+/// One ERD/ERS curve of the report.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct ErdsCurve {
+    /// Cue class.
+    pub class: CueLabel,
+    /// Derivation index.
+    pub channel: usize,
+    /// Derivation name (when the config names them).
+    pub channel_name: String,
+    /// Band.
+    pub band: Band,
+    /// The curve.
+    pub series: ErdsSeries,
+}
+
+/// Report of one trained classifier.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct ClassifierReport {
+    /// Negative class name.
+    pub negative: CueLabel,
+    /// Positive class name.
+    pub positive: CueLabel,
+    /// Usable trials of the negative class.
+    pub n_negative_trials: usize,
+    /// Usable trials of the positive class.
+    pub n_positive_trials: usize,
+    /// Feature windows.
+    pub n_windows: usize,
+    /// Windows per trial.
+    pub windows_per_trial: usize,
+    /// OpenViBE-compatible CV (contiguous folds of windows; optimistic).
+    pub openvibe_cv: OpenVibeCv,
+    /// Honest CV (stratified folds of trials).
+    pub trialwise_cv: TrialwiseCv,
+    /// Accuracy of the final model on its own training windows (optimistic, as OpenViBE prints).
+    pub training_accuracy: f64,
+}
+
+/// Everything the dashboard shows after training.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct TrainingReport {
+    /// Settings used.
+    pub config: DecoderConfig,
+    /// Per recording.
+    pub recordings: Vec<RecordingSummary>,
+    /// ICA components and flags.
+    pub ica: Option<IcaReport>,
+    /// Imagery classifier.
+    pub imagery: Option<ClassifierReport>,
+    /// Jaw classifier.
+    pub jaw: Option<ClassifierReport>,
+    /// ERD/ERS per class, derivation and band.
+    pub erds: Vec<ErdsCurve>,
+    /// Non-fatal remarks (e.g. ICA not converged).
+    pub warnings: Vec<String>,
+}
+
+/// A trial found in a recording.
+struct Trial {
+    label: CueLabel,
+    /// Exclusive end sample (front-end output index) of each window.
+    window_ends: Vec<usize>,
+    /// First sample of the ERD/ERS trace (output index), if the trace fits.
+    erds_start: Option<usize>,
+}
+
+/// Windows and traces of one recording.
+struct Extracted {
+    features: Vec<Vec<Vec<f64>>>,
+    labels: Vec<CueLabel>,
+    /// Per trial, per band, per channel: the ERD/ERS power trace.
+    traces: Vec<Option<Vec<[Vec<f64>; N_CHANNELS]>>>,
+}
+
+fn names(recordings: &[TrainingRecording]) -> String {
+    recordings
+        .iter()
+        .map(|r| r.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Trains the decoder (see the module docs).
+///
+/// # Errors
+/// [`TrainError`] naming the recording and the problem.
+pub fn train(
+    recordings: &[TrainingRecording],
+    config: &DecoderConfig,
+) -> Result<(TrainedDecoder, TrainingReport), TrainError> {
+    config.validate()?;
+    let fe_cfg = &config.front_end;
+    let fs = fe_cfg.fs_hz;
+    let mut warnings = Vec::new();
+    for r in recordings {
+        if r.samples.len() < fe_cfg.window_samples() {
+            return Err(TrainError::Recording {
+                name: r.name.clone(),
+                problem: format!(
+                    "{} samples is shorter than one {} s window at {fs} Hz",
+                    r.samples.len(),
+                    fe_cfg.window_secs
+                ),
+            });
+        }
+        if let Some((i, f)) = r
+            .samples
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.iter().any(|v| !v.is_finite()))
+        {
+            let c = f.iter().position(|v| !v.is_finite()).unwrap_or(0);
+            return Err(TrainError::NonFinite {
+                recording: r.name.clone(),
+                sample: i,
+                channel: config
+                    .derivations
+                    .get(c)
+                    .cloned()
+                    .unwrap_or_else(|| format!("derivation {c}")),
+            });
+        }
+        if let Some(c) = r.cues.iter().find(|c| !c.t_secs.is_finite()) {
+            return Err(TrainError::Recording {
+                name: r.name.clone(),
+                problem: format!("cue {:?} has a non-finite time", c.label),
+            });
+        }
+        if !r.t0_secs.is_finite() {
+            return Err(TrainError::Recording {
+                name: r.name.clone(),
+                problem: "start time is not finite".into(),
+            });
+        }
+    }
+    if recordings.is_empty() {
+        return Err(TrainError::NoCues {
+            recordings: "(no recordings)".into(),
+        });
+    }
+
+    // 1. ICA on all calibration data.
+    let (ica_model, ica_report) = if config.ica.enabled {
+        let (model, report, warn) = fit_ica(recordings, config)?;
+        warnings.extend(warn);
+        (Some(model), Some(report))
+    } else {
+        (None, None)
+    };
+    let cleaning = ica_model.as_ref().map(IcaModel::cleaning_matrix);
+
+    // 2. Feature windows per trial.
+    let probe = FeatureExtractor::new(fe_cfg, None).map_err(TrainError::FrontEnd)?;
+    let shift = probe.epoch_shift_samples();
+    let win = probe.window_samples();
+    let hop = probe.hop_samples();
+    let n_win = config.windows_per_trial();
+    let erds_len = span_samples(&config.erds, fs);
+    let mut summaries = Vec::new();
+    let mut extracted = Vec::new();
+    for r in recordings {
+        let mut trials = Vec::new();
+        let mut skipped = Vec::new();
+        for cue in &r.cues {
+            let c = (cue.t_secs - r.t0_secs) * fs;
+            let first = (c + config.epoch.start_secs * fs - 1e-9).ceil();
+            let last_end = first + (win + (n_win - 1) * hop + shift) as f64;
+            if first < 0.0 {
+                skipped.push(format!(
+                    "{} cue at {:.3} s: epoch starts before the recording",
+                    cue.label.name(),
+                    cue.t_secs
+                ));
+                continue;
+            }
+            if last_end > r.samples.len() as f64 {
+                skipped.push(format!(
+                    "{} cue at {:.3} s: epoch ends after the recording",
+                    cue.label.name(),
+                    cue.t_secs
+                ));
+                continue;
+            }
+            let first = first as usize;
+            let window_ends = (0..n_win).map(|j| first + win + j * hop + shift).collect();
+            let es = (c + config.erds.span_start_secs * fs).round() + shift as f64;
+            let erds_start = if es >= 0.0 && es + erds_len as f64 <= r.samples.len() as f64 {
+                Some(es as usize)
+            } else {
+                None
+            };
+            trials.push(Trial {
+                label: cue.label,
+                window_ends,
+                erds_start,
+            });
+        }
+        summaries.push(RecordingSummary {
+            name: r.name.clone(),
+            n_samples: r.samples.len(),
+            duration_secs: r.samples.len() as f64 / fs,
+            n_cues: r.cues.len(),
+            n_used: trials.len(),
+            skipped,
+        });
+        extracted.push(extract(r, &trials, fe_cfg, cleaning, erds_len)?);
+    }
+
+    // 3. Classifiers.
+    let recs = names(recordings);
+    let report_for =
+        |which: Which| -> Result<Option<(ClassifierModel, ClassifierReport)>, TrainError> {
+            let (neg, pos) = match which {
+                Which::Imagery => (CueLabel::Rest, CueLabel::Imagery),
+                Which::Jaw => (CueLabel::NoClench, CueLabel::Clench),
+            };
+            let mut set = WindowSet::default();
+            let mut trial = 0;
+            for ex in &extracted {
+                for (feats, label) in ex.features.iter().zip(&ex.labels) {
+                    if label.classifier() != which {
+                        continue;
+                    }
+                    for f in feats {
+                        set.rows.push(f.clone());
+                        set.positive.push(label.is_positive());
+                        set.trial.push(trial);
+                    }
+                    trial += 1;
+                }
+            }
+            let any_cue = recordings
+                .iter()
+                .flat_map(|r| &r.cues)
+                .any(|c| c.label.classifier() == which);
+            if !any_cue {
+                return Ok(None);
+            }
+            let labels = set.trial_labels();
+            let n_pos = labels.iter().filter(|p| **p).count();
+            let n_neg = labels.len() - n_pos;
+            let classifier = match which {
+                Which::Imagery => "imagery",
+                Which::Jaw => "jaw",
+            };
+            let needed = config.cv.folds.max(2);
+            for (class, got) in [(neg, n_neg), (pos, n_pos)] {
+                if got < needed {
+                    return Err(TrainError::TooFewTrials {
+                        classifier: classifier.into(),
+                        class: class.name().into(),
+                        got,
+                        needed,
+                        recordings: recs.clone(),
+                    });
+                }
+            }
+            let fit_err = |source| TrainError::Fit {
+                classifier: classifier.into(),
+                source,
+            };
+            let openvibe =
+                openvibe_cv(&set, config.cv.openvibe_folds, config.lda).map_err(fit_err)?;
+            let trialwise = trialwise_cv(&set, config.cv.folds, config.lda).map_err(fit_err)?;
+            let lda = Lda::fit(&set.rows, &set.positive, config.lda).map_err(fit_err)?;
+            let correct = set
+                .rows
+                .iter()
+                .zip(&set.positive)
+                .filter(|(r, p)| lda.predict(r).label.is_positive() == **p)
+                .count();
+            let model = ClassifierModel {
+                derivations: config.derivations.clone(),
+                front_end: fe_cfg.clone(),
+                ica: ica_model.clone(),
+                lda,
+            };
+            let report = ClassifierReport {
+                negative: neg,
+                positive: pos,
+                n_negative_trials: n_neg,
+                n_positive_trials: n_pos,
+                n_windows: set.len(),
+                windows_per_trial: n_win,
+                openvibe_cv: openvibe,
+                trialwise_cv: trialwise,
+                training_accuracy: correct as f64 / set.len().max(1) as f64,
+            };
+            Ok(Some((model, report)))
+        };
+    let imagery = report_for(Which::Imagery)?;
+    let jaw = report_for(Which::Jaw)?;
+    if imagery.is_none() && jaw.is_none() {
+        return Err(TrainError::NoCues { recordings: recs });
+    }
+
+    // 4. ERD/ERS per class present, derivation and band.
+    let mut curves = Vec::new();
+    for class in [
+        CueLabel::Rest,
+        CueLabel::Imagery,
+        CueLabel::NoClench,
+        CueLabel::Clench,
+    ] {
+        for (b, band) in fe_cfg.bands.iter().enumerate() {
+            for ch in 0..N_CHANNELS {
+                let traces: Vec<&[f64]> = extracted
+                    .iter()
+                    .flat_map(|ex| ex.labels.iter().zip(&ex.traces))
+                    .filter(|(l, _)| **l == class)
+                    .filter_map(|(_, t)| t.as_ref().map(|t| t[b][ch].as_slice()))
+                    .collect();
+                if let Some(series) = erds(&traces, fs, &config.erds) {
+                    curves.push(ErdsCurve {
+                        class,
+                        channel: ch,
+                        channel_name: config.derivations.get(ch).cloned().unwrap_or_default(),
+                        band: *band,
+                        series,
+                    });
+                }
+            }
+        }
+    }
+
+    let (imagery_model, imagery_report) = imagery.map_or((None, None), |(m, r)| (Some(m), Some(r)));
+    let (jaw_model, jaw_report) = jaw.map_or((None, None), |(m, r)| (Some(m), Some(r)));
+    let model = TrainedDecoder::new(imagery_model, jaw_model);
+    let report = TrainingReport {
+        config: config.clone(),
+        recordings: summaries,
+        ica: ica_report,
+        imagery: imagery_report,
+        jaw: jaw_report,
+        erds: curves,
+        warnings,
+    };
+    Ok((model, report))
+}
+
+/// Runs the front end over a recording and collects the requested windows and traces.
+fn extract(
+    r: &TrainingRecording,
+    trials: &[Trial],
+    cfg: &FrontEndConfig,
+    cleaning: Option<nalgebra::Matrix3<f64>>,
+    erds_len: usize,
+) -> Result<Extracted, TrainError> {
+    let mut fx = FeatureExtractor::new(cfg, cleaning).map_err(TrainError::FrontEnd)?;
+    let n_feat = fx.n_features();
+    let n_bands = fx.n_bands();
+    // Requests sorted by window end: (end, trial, window).
+    let mut requests: Vec<(usize, usize, usize)> = trials
+        .iter()
+        .enumerate()
+        .flat_map(|(t, tr)| {
+            tr.window_ends
+                .iter()
+                .enumerate()
+                .map(move |(w, &e)| (e, t, w))
+        })
+        .collect();
+    requests.sort_unstable();
+    let mut features: Vec<Vec<Vec<f64>>> = trials
+        .iter()
+        .map(|t| vec![vec![0.0; n_feat]; t.window_ends.len()])
+        .collect();
+    let mut traces: Vec<Option<Vec<[Vec<f64>; N_CHANNELS]>>> = trials
+        .iter()
+        .map(|t| {
+            t.erds_start.map(|_| {
+                (0..n_bands)
+                    .map(|_| std::array::from_fn(|_| Vec::with_capacity(erds_len)))
+                    .collect()
+            })
+        })
+        .collect();
+    let mut next = 0;
+    for (i, frame) in r.samples.iter().enumerate() {
+        fx.push(frame);
+        let done = i + 1; // samples processed = exclusive end index
+        while next < requests.len() && requests[next].0 == done {
+            let (_, t, w) = requests[next];
+            fx.features(&mut features[t][w]);
+            next += 1;
+        }
+        for (t, tr) in trials.iter().enumerate() {
+            if let (Some(start), Some(tr_traces)) = (tr.erds_start, traces[t].as_mut())
+                && i >= start
+                && i < start + erds_len
+            {
+                for (b, per_band) in tr_traces.iter_mut().enumerate() {
+                    let y = fx.band_output(b);
+                    for c in 0..N_CHANNELS {
+                        per_band[c].push(y[c] * y[c]);
+                    }
+                }
+            }
+        }
+    }
+    if next < requests.len() {
+        return Err(TrainError::Recording {
+            name: r.name.clone(),
+            problem: "internal: a feature window ended after the recording".into(),
+        });
+    }
+    Ok(Extracted {
+        features,
+        labels: trials.iter().map(|t| t.label).collect(),
+        traces,
+    })
+}
+
+/// Fits the ICA on all recordings (notch → fit band), applies the removal rule.
+fn fit_ica(
+    recordings: &[TrainingRecording],
+    config: &DecoderConfig,
+) -> Result<(IcaModel, IcaReport, Vec<String>), TrainError> {
+    let fe = &config.front_end;
+    let fs = fe.fs_hz;
+    let recs = names(recordings);
+    let ica_err = |source| TrainError::Ica {
+        recordings: recs.clone(),
+        source,
+    };
+    let hi = config.ica.fit_band.hi_hz.min(0.45 * fs);
+    let band = butter(
+        4,
+        BandKind::Bandpass {
+            lo_hz: config.ica.fit_band.lo_hz,
+            hi_hz: hi,
+        },
+        fs,
+    )
+    .map_err(|e| TrainError::Config {
+        field: "ica.fit_band".into(),
+        problem: e.to_string(),
+    })?;
+    let notch = match fe.notch_hz {
+        Some(f) => Some(iirnotch(f, fe.notch_q, fs).map_err(TrainError::FrontEnd)?),
+        None => None,
+    };
+    // Skip each recording's first 2 s: the filters' start-up transient is not brain activity.
+    let skip = (2.0 * fs) as usize;
+    let mut data = Vec::new();
+    for r in recordings {
+        let mut bp: [SosFilter; N_CHANNELS] = std::array::from_fn(|_| SosFilter::new(band.clone()));
+        let mut nf: Option<[SosFilter; N_CHANNELS]> =
+            notch.map(|s| std::array::from_fn(|_| SosFilter::new(vec![s])));
+        let x0 = r.samples.first().copied().unwrap_or([0.0; N_CHANNELS]);
+        for (i, f) in r.samples.iter().enumerate() {
+            let mut y = [0.0; N_CHANNELS];
+            for c in 0..N_CHANNELS {
+                let mut v = f[c] - x0[c];
+                if let Some(n) = &mut nf {
+                    v = n[c].process(v);
+                }
+                y[c] = bp[c].process(v);
+            }
+            if i >= skip {
+                data.push(y);
+            }
+        }
+    }
+    let opts = FastIcaOptions::seeded(config.ica.seed, config.ica.max_iter, config.ica.tol);
+    let ica = FastIca::fit(&data, &opts).map_err(ica_err)?;
+    let proposed = component_reports(&ica, &data, fs, &[]);
+    let removed: Vec<usize> = match &config.ica.removal {
+        IcaRemoval::Flagged => proposed
+            .iter()
+            .filter(|c| c.flag.is_some())
+            .map(|c| c.index)
+            .collect(),
+        IcaRemoval::Components(c) => c.clone(),
+    };
+    let mut warnings = Vec::new();
+    if !ica.converged {
+        warnings.push(format!(
+            "ICA did not converge in {} iterations (tolerance {})",
+            ica.n_iter, config.ica.tol
+        ));
+    }
+    if removed.len() == N_CHANNELS {
+        warnings.push("ICA removes every component: the features will be empty noise".into());
+    }
+    let components: Vec<ComponentReport> = proposed
+        .into_iter()
+        .map(|mut c| {
+            c.removed = removed.contains(&c.index);
+            c
+        })
+        .collect();
+    for c in &components {
+        if c.flag == Some(ArtifactFlag::Blink) && !c.removed {
+            warnings.push(format!(
+                "ICA component {} looks like blinks but is kept (operator choice)",
+                c.index
+            ));
+        }
+    }
+    let model = IcaModel::new(&ica, removed.clone(), components.clone());
+    let report = IcaReport {
+        components,
+        removed,
+        fit_samples: data.len(),
+        n_iter: ica.n_iter,
+        converged: ica.converged,
+    };
+    Ok((model, report, warnings))
+}
