@@ -7,4 +7,5 @@
 
 pub mod dynamixel;
 pub mod motor;
+pub mod openvibe;
 pub mod sink;
