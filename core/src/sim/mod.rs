@@ -1,5 +1,1 @@
 //! Simulation: the robot plant, the operational workspace, the simulated participant.
-
-pub mod participant;
-
-pub mod participant;
