@@ -129,7 +129,9 @@ mod tests {
     #[test]
     fn quantiles_are_within_one_bin_of_the_exact_value() {
         let mut h = LatencyHistogram::new();
-        let mut xs: Vec<f64> = (0..10_000).map(|i| (i as f64 * 7.3) % 40.0 * 1e-3).collect();
+        let mut xs: Vec<f64> = (0..10_000)
+            .map(|i| (i as f64 * 7.3) % 40.0 * 1e-3)
+            .collect();
         for x in &xs {
             h.record(*x);
         }

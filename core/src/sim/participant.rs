@@ -385,9 +385,9 @@ impl Default for SignalConfig {
         Self {
             policy: PolicyConfig::default(),
             background_uv: 6.0,
-            mu_uv: 5.0,
-            beta_uv: 2.5,
-            erd: [0.6, 0.3, 0.1],
+            mu_uv: 8.0,
+            beta_uv: 3.0,
+            erd: [0.7, 0.35, 0.1],
             erd_tau_secs: 0.3,
             emg_uv: [25.0, 15.0, 25.0],
             blinks_per_s: 0.25,

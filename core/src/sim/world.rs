@@ -1,0 +1,321 @@
+//! The simulated world around an [`Engine`]: the robot plant and the simulated participant,
+//! advanced on whatever clock the driver has — a virtual clock in `softbci experiment` and the
+//! tests (as fast as the CPU allows), the wall clock in the live console.
+//!
+//! One [`SimWorld::step`] at engine time `t` does what the real rig does in one control period:
+//! the plant integrates up to `t` under the command in force, the participant looks at the
+//! projection (the Engine's [`ParticipantView`]) and produces the EEG samples (signal level) or
+//! classifier labels (label level) due by `t`, the configuration measured at `t` goes in, and the
+//! control tick at `t` produces the command for the next interval. Deterministic for a seed.
+
+use crate::dsp::Frame;
+use crate::engine::{Engine, EngineError, Event, Output, ParticipantView};
+use crate::experiment::graz::CueClass;
+use crate::model::{HsaParams, Vec2, Vec3};
+use crate::sim::SimError;
+use crate::sim::participant::{
+    EEG_RATE_HZ, LabelParticipant, LabelParticipantConfig, SignalConfig, SignalParticipant, View,
+};
+use crate::sim::plant::{ExternalForce, NoForce, Plant, PlantConfig, PlantState};
+
+/// Which simulated participant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum ParticipantLevel {
+    /// Nobody: no EEG and no labels (keyboard or privileged runs).
+    None,
+    /// Classifier labels with the configured confusion (as if from OpenViBE).
+    #[default]
+    Label,
+    /// Synthetic EEG decoded by the Engine's own decoder.
+    Signal,
+}
+
+/// Settings of the simulated world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// Robot parameters of the plant (may differ from the controller's model).
+    pub params: HsaParams,
+    /// Plant integrator and damping.
+    pub plant: PlantConfig,
+    /// Which participant.
+    pub level: ParticipantLevel,
+    /// Label-level participant.
+    pub label: LabelParticipantConfig,
+    /// Signal-level participant.
+    pub signal: SignalConfig,
+    /// Seed of the participant.
+    pub seed: u64,
+    /// Label period of the label-level participant, s (7 samples at 125 Hz).
+    pub label_period_secs: f64,
+    /// Reaction time to a calibration cue, s.
+    pub cue_reaction_secs: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            params: HsaParams::fpu_with_end_effector(),
+            plant: PlantConfig::FAST,
+            level: ParticipantLevel::Label,
+            label: LabelParticipantConfig::default(),
+            signal: SignalConfig::default(),
+            seed: 0,
+            label_period_secs: 7.0 / 125.0,
+            cue_reaction_secs: 0.3,
+        }
+    }
+}
+
+enum Participant {
+    None,
+    Label(Box<LabelParticipant>),
+    Signal(Box<SignalParticipant>),
+}
+
+/// What the world emitted in one step (for recorders and traces).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepInfo {
+    /// EEG samples produced.
+    pub eeg_samples: usize,
+    /// Label pairs produced.
+    pub labels: usize,
+    /// Events the Engine rejected.
+    pub rejected: usize,
+}
+
+/// The plant and participant around an Engine.
+pub struct SimWorld {
+    config: WorldConfig,
+    plant: Plant,
+    participant: Participant,
+    phi: Vec2,
+    torque_on: bool,
+    t_plant: f64,
+    next_sample_t: f64,
+    next_label_t: f64,
+    eeg: Vec<Frame>,
+    cue_seen: Option<(CueClass, f64)>,
+    last_error: Option<EngineError>,
+}
+
+impl std::fmt::Debug for SimWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimWorld")
+            .field("t_plant", &self.t_plant)
+            .field("phi", &self.phi)
+            .field("torque_on", &self.torque_on)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SimWorld {
+    /// A world at rest at time 0.
+    ///
+    /// # Errors
+    /// [`SimError`] if the plant settings are invalid.
+    pub fn new(config: WorldConfig) -> Result<Self, SimError> {
+        let plant = Plant::new(config.params.clone(), config.plant)?;
+        let participant = match config.level {
+            ParticipantLevel::None => Participant::None,
+            ParticipantLevel::Label => {
+                Participant::Label(Box::new(LabelParticipant::new(config.label, config.seed)))
+            }
+            ParticipantLevel::Signal => {
+                Participant::Signal(Box::new(SignalParticipant::new(config.signal, config.seed)))
+            }
+        };
+        if !(config.label_period_secs.is_finite() && config.label_period_secs > 0.0) {
+            return Err(SimError::BadConfig {
+                field: "label_period_secs",
+            });
+        }
+        Ok(Self {
+            plant,
+            participant,
+            phi: Vec2::zeros(),
+            torque_on: true,
+            t_plant: 0.0,
+            next_sample_t: 0.0,
+            next_label_t: config.label_period_secs,
+            eeg: Vec::with_capacity(64),
+            cue_seen: None,
+            last_error: None,
+            config,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// Plant state.
+    pub fn state(&self) -> &PlantState {
+        self.plant.state()
+    }
+
+    /// The actuation applied to the plant now, rad (zero while torque is off).
+    pub fn applied_phi(&self) -> Vec2 {
+        if self.torque_on {
+            self.phi
+        } else {
+            Vec2::zeros()
+        }
+    }
+
+    /// The last event the Engine rejected in [`SimWorld::step`], if any.
+    pub fn last_error(&self) -> Option<&EngineError> {
+        self.last_error.as_ref()
+    }
+
+    /// Advances the world and the Engine to time `t_secs` (see the module docs). Outputs of
+    /// every event are appended to `out`; the EEG samples produced are appended to `eeg_out`
+    /// (for recording) when given.
+    ///
+    /// # Errors
+    /// [`SimError`] if the plant fails (non-finite state).
+    pub fn step(
+        &mut self,
+        engine: &mut Engine,
+        t_secs: f64,
+        out: &mut Vec<Output>,
+        eeg_out: Option<&mut Vec<(f64, Frame)>>,
+    ) -> Result<StepInfo, SimError> {
+        self.step_with_force(engine, t_secs, out, eeg_out, &NoForce)
+    }
+
+    /// As [`SimWorld::step`] with an external force on the plant (contact).
+    ///
+    /// # Errors
+    /// As [`SimWorld::step`].
+    pub fn step_with_force<F: ExternalForce>(
+        &mut self,
+        engine: &mut Engine,
+        t_secs: f64,
+        out: &mut Vec<Output>,
+        mut eeg_out: Option<&mut Vec<(f64, Frame)>>,
+        force: &F,
+    ) -> Result<StepInfo, SimError> {
+        let mut info = StepInfo::default();
+        let first_output = out.len();
+        // An e-stop or fault commanded between steps has already made the robot safe.
+        if engine.robot_safe() {
+            self.torque_on = false;
+        }
+        // 1. The plant runs up to now under the command in force.
+        let dt = t_secs - self.t_plant;
+        if dt > 1e-12 {
+            let phi = self.applied_phi();
+            self.plant.step_with_force(&phi, dt, force)?;
+            self.t_plant = t_secs;
+        }
+        // 2. The participant looks at the projection and acts.
+        let view = engine.participant_view();
+        let cue = self.cue_now(t_secs, &view);
+        let pview = View {
+            goal_m: view.goal_m.map(nalgebra::Vector2::from),
+            attractor_m: nalgebra::Vector2::from(view.attractor_m),
+            axis: view.axis,
+        };
+        let period = 1.0 / EEG_RATE_HZ;
+        match &mut self.participant {
+            Participant::None => {}
+            Participant::Label(p) => {
+                while self.next_label_t <= t_secs + 1e-12 {
+                    let t_label = self.next_label_t;
+                    let pair = p.label(t_label, pview, cue);
+                    info.labels += 1;
+                    let ev = Event::Labels {
+                        pair,
+                        t_window_end_secs: Some(t_label),
+                    };
+                    if let Err(e) = engine.handle(t_secs, ev, out) {
+                        info.rejected += 1;
+                        self.last_error = Some(e);
+                    }
+                    self.next_label_t += self.config.label_period_secs;
+                }
+            }
+            Participant::Signal(p) => {
+                p.observe(t_secs, pview, cue);
+                self.eeg.clear();
+                let t_first = self.next_sample_t;
+                while self.next_sample_t <= t_secs + 1e-12 {
+                    let f = p.sample();
+                    if let Some(buf) = eeg_out.as_deref_mut() {
+                        buf.push((self.next_sample_t, f));
+                    }
+                    self.eeg.push(f);
+                    self.next_sample_t = t_first + self.eeg.len() as f64 * period;
+                }
+                if !self.eeg.is_empty() {
+                    info.eeg_samples = self.eeg.len();
+                    let ev = Event::Eeg {
+                        t_first_sample_secs: t_first,
+                        samples: &self.eeg,
+                    };
+                    if let Err(e) = engine.handle(t_secs, ev, out) {
+                        info.rejected += 1;
+                        self.last_error = Some(e);
+                    }
+                }
+            }
+        }
+        // 3. The measurement at t, then the tick.
+        let st = *self.plant.state();
+        let meas = Event::Configuration {
+            q: vec3(&st.q),
+            q_dot: vec3(&st.q_dot),
+        };
+        if let Err(e) = engine.handle(t_secs, meas, out) {
+            info.rejected += 1;
+            self.last_error = Some(e);
+        }
+        if let Err(e) = engine.handle(t_secs, Event::Tick, out) {
+            info.rejected += 1;
+            self.last_error = Some(e);
+        }
+        for o in &out[first_output..] {
+            match o {
+                Output::Actuation { phi_rad, .. } => {
+                    self.phi = Vec2::from(*phi_rad);
+                    self.torque_on = true;
+                }
+                Output::MakeSafe { .. } => self.torque_on = false,
+                _ => {}
+            }
+        }
+        Ok(info)
+    }
+
+    /// The task cue the participant acts on, after their reaction time (relaxed until then).
+    fn cue_now(&mut self, t: f64, view: &ParticipantView) -> Option<CueClass> {
+        let Some(cue) = view.task_cue else {
+            self.cue_seen = None;
+            return None;
+        };
+        let since = match self.cue_seen {
+            Some((seen, since)) if seen == cue => since,
+            _ => {
+                self.cue_seen = Some((cue, t));
+                t
+            }
+        };
+        Some(if t - since >= self.config.cue_reaction_secs {
+            cue
+        } else {
+            CueClass::Rest
+        })
+    }
+}
+
+fn vec3(v: &Vec3) -> [f64; 3] {
+    [v[0], v[1], v[2]]
+}

@@ -1,0 +1,600 @@
+//! The Engine driven by the simulated world on a virtual clock: closed-loop behaviour,
+//! determinism, latency, holds, safety modes and rejection of bad events.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::hash::{Hash, Hasher};
+
+use softbci_core::bmi::{ImageryClass, LabelPair};
+use softbci_core::decode::{self, Cue, CueLabel, DecoderConfig, TrainingRecording};
+use softbci_core::engine::{
+    Command, Engine, EngineConfig, EngineError, Event, MarkerKind, Mode, Output, PoseLossPolicy,
+    Protocol,
+};
+use softbci_core::experiment::graz::{CueClass, GrazConfig, GrazEvent, GrazKind};
+use softbci_core::experiment::setpoint::{SetpointStep, paper_sequence};
+use softbci_core::model::Pose;
+use softbci_core::sim::participant::{ConfusionModel, LabelParticipantConfig};
+use softbci_core::sim::world::{ParticipantLevel, SimWorld, WorldConfig};
+
+const DT: f64 = 0.02;
+
+fn world(level: ParticipantLevel, seed: u64) -> SimWorld {
+    SimWorld::new(WorldConfig {
+        level,
+        seed,
+        ..WorldConfig::default()
+    })
+    .unwrap()
+}
+
+/// Runs `n` ticks from tick index `k0`; returns outputs.
+fn run(engine: &mut Engine, w: &mut SimWorld, k0: usize, n: usize) -> Vec<Output> {
+    let mut out = Vec::new();
+    for k in k0..k0 + n {
+        w.step(engine, k as f64 * DT, &mut out, None).unwrap();
+    }
+    out
+}
+
+fn ee(engine: &Engine) -> [f64; 2] {
+    let p = engine.snapshot().ee.unwrap();
+    [p.x_m, p.y_m]
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+#[test]
+fn free_control_with_a_label_participant_reaches_the_goal() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::Label, 3);
+    let mut out = Vec::new();
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::FreeControl)),
+        &mut out,
+    )
+    .unwrap();
+    let goal = [-0.012, 0.150];
+    e.handle(0.0, Event::Command(Command::SetGoal(Some(goal))), &mut out)
+        .unwrap();
+    let start = dist(e.snapshot().attractor_m, goal);
+    run(&mut e, &mut w, 0, 60 * 50);
+    let s = e.snapshot();
+    assert_eq!(s.mode, Mode::Running);
+    // 75 % / 85 % accuracy: net drift 0.5 × 0.2 mm × 17.9 Hz ≈ 1.8 mm/s along the active axis.
+    let d_att = dist(s.attractor_m, goal);
+    let d_ee = dist(ee(&e), goal);
+    assert!(start > 0.012, "start distance {start}");
+    assert!(
+        d_att < 0.004,
+        "attractor {d_att} m from the goal after 60 s"
+    );
+    assert!(
+        d_ee < 0.005,
+        "end effector {d_ee} m from the goal after 60 s"
+    );
+    assert!(
+        s.counters.labels > 1000 && s.counters.moves > 500,
+        "{:?}",
+        s.counters
+    );
+    assert!(s.counters.rejected == 0, "{:?}", s.last_rejection);
+}
+
+#[test]
+fn two_runs_with_the_same_seed_give_identical_outputs_and_other_seeds_differ() {
+    fn digest(seed: u64) -> u64 {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let mut w = world(ParticipantLevel::Label, seed);
+        let mut out = Vec::new();
+        e.handle(
+            0.0,
+            Event::Command(Command::Start(Protocol::FreeControl)),
+            &mut out,
+        )
+        .unwrap();
+        e.handle(
+            0.0,
+            Event::Command(Command::SetGoal(Some([0.01, 0.15]))),
+            &mut out,
+        )
+        .unwrap();
+        out.extend(run(&mut e, &mut w, 0, 500));
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for o in &out {
+            match o {
+                Output::Actuation { t_secs, phi_rad } => {
+                    t_secs.to_bits().hash(&mut h);
+                    phi_rad[0].to_bits().hash(&mut h);
+                    phi_rad[1].to_bits().hash(&mut h);
+                }
+                other => format!("{other:?}").hash(&mut h),
+            }
+        }
+        h.finish()
+    }
+    assert_eq!(digest(5), digest(5));
+    assert_ne!(digest(5), digest(6));
+}
+
+#[test]
+fn latency_from_window_end_to_actuation_is_under_one_control_period() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::Label, 1);
+    let mut out = Vec::new();
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::FreeControl)),
+        &mut out,
+    )
+    .unwrap();
+    e.handle(
+        0.0,
+        Event::Command(Command::SetGoal(Some([0.02, 0.15]))),
+        &mut out,
+    )
+    .unwrap();
+    run(&mut e, &mut w, 0, 1000);
+    let l = e.snapshot().latency.end_to_end;
+    // Only labels that moved the attractor are timed (≈ 0.7 × 17.9 labels/s × 20 s).
+    assert!(l.count > 200, "{l:?}");
+    assert!(l.p99_secs <= DT + 1e-3, "{l:?}");
+    assert!(l.max_secs <= DT + 1e-9, "{l:?}");
+}
+
+#[test]
+fn rejected_events_change_nothing_and_are_reported() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::None, 1);
+    let mut out = Vec::new();
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::FreeControl)),
+        &mut out,
+    )
+    .unwrap();
+    run(&mut e, &mut w, 0, 10);
+    let before = e.snapshot();
+    let t = 9.0 * DT; // the time of the last tick
+    let bad: Vec<(Event<'_>, &str)> = vec![
+        (Event::Tick, "tick"), // same time as the last tick
+        (
+            Event::Eeg {
+                t_first_sample_secs: t,
+                samples: &[[0.0, f64::NAN, 0.0]],
+            },
+            "not finite",
+        ),
+        (
+            Event::Pose {
+                pose: Pose {
+                    x_m: f64::NAN,
+                    y_m: 0.14,
+                    theta_rad: 0.0,
+                },
+                velocity: None,
+            },
+            "pose",
+        ),
+        (
+            Event::Labels {
+                pair: LabelPair {
+                    imagery: ImageryClass::Imagery,
+                    imagery_probability: Some(1.5),
+                    clench: false,
+                    jaw_probability: None,
+                },
+                t_window_end_secs: Some(t),
+            },
+            "probability",
+        ),
+        (Event::Command(Command::Stop), "no protocol"),
+    ];
+    // Make Stop a conflict: stop the running protocol first (accepted), then Stop again.
+    e.handle(t, Event::Command(Command::Stop), &mut out)
+        .unwrap();
+    let mut n_rejected = 0;
+    for (ev, needle) in bad {
+        let err = e.handle(t, ev, &mut out).unwrap_err();
+        n_rejected += 1;
+        assert!(
+            err.to_string().contains(needle),
+            "{err} does not mention {needle}"
+        );
+    }
+    let err = e.handle(0.1, Event::Tick, &mut out).unwrap_err();
+    assert!(matches!(err, EngineError::OutOfOrder { .. }));
+    n_rejected += 1;
+    // Duplicate EEG: accept one chunk, then the same again.
+    let chunk = [[1.0, 2.0, 3.0]; 4];
+    e.handle(
+        t,
+        Event::Eeg {
+            t_first_sample_secs: 0.1,
+            samples: &chunk,
+        },
+        &mut out,
+    )
+    .unwrap();
+    let err = e
+        .handle(
+            t,
+            Event::Eeg {
+                t_first_sample_secs: 0.1,
+                samples: &chunk,
+            },
+            &mut out,
+        )
+        .unwrap_err();
+    assert!(matches!(err, EngineError::DuplicateSamples { .. }), "{err}");
+    n_rejected += 1;
+    let after = e.snapshot();
+    assert_eq!(after.attractor_m, before.attractor_m);
+    assert_eq!(after.counters.rejected, n_rejected);
+    assert!(after.last_rejection.is_some());
+}
+
+#[test]
+fn e_stop_makes_safe_once_and_resume_restarts_from_the_end_effector() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::Label, 2);
+    let mut out = Vec::new();
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::FreeControl)),
+        &mut out,
+    )
+    .unwrap();
+    e.handle(
+        0.0,
+        Event::Command(Command::SetGoal(Some([0.02, 0.15]))),
+        &mut out,
+    )
+    .unwrap();
+    run(&mut e, &mut w, 0, 200);
+    e.handle(4.0, Event::Command(Command::EStop), &mut out)
+        .unwrap();
+    let stopped = run(&mut e, &mut w, 201, 100);
+    assert!(
+        !stopped
+            .iter()
+            .any(|o| matches!(o, Output::Actuation { .. }))
+    );
+    assert_eq!(e.snapshot().mode, Mode::EStopped);
+    // The attractor does not move on labels while stopped.
+    let a = e.snapshot().attractor_m;
+    assert!(w.applied_phi().iter().all(|p| *p == 0.0));
+    run(&mut e, &mut w, 301, 10);
+    assert_eq!(e.snapshot().attractor_m, a);
+    e.handle(6.3, Event::Command(Command::Resume), &mut out)
+        .unwrap();
+    let s = e.snapshot();
+    assert_eq!(s.mode, Mode::Running);
+    let ee_now = [s.ee.unwrap().x_m, s.ee.unwrap().y_m];
+    assert!(
+        dist(s.attractor_m, ee_now) < 2e-3,
+        "{:?} vs {ee_now:?}",
+        s.attractor_m
+    );
+    let resumed = run(&mut e, &mut w, 316, 5);
+    assert!(
+        resumed
+            .iter()
+            .any(|o| matches!(o, Output::Actuation { .. }))
+    );
+    assert!(
+        e.handle(6.5, Event::Command(Command::Resume), &mut out)
+            .is_err()
+    );
+}
+
+#[test]
+fn pose_loss_holds_or_makes_safe_as_configured() {
+    for policy in [PoseLossPolicy::Hold, PoseLossPolicy::MakeSafe] {
+        let mut e = Engine::new(EngineConfig {
+            on_pose_loss: policy,
+            ..EngineConfig::default()
+        })
+        .unwrap();
+        let mut w = world(ParticipantLevel::None, 1);
+        run(&mut e, &mut w, 0, 50);
+        // Ticks without measurements for 0.2 s.
+        let mut out = Vec::new();
+        for k in 50..60 {
+            e.handle(k as f64 * DT, Event::Tick, &mut out).unwrap();
+        }
+        let s = e.snapshot();
+        assert!(s.holds.no_pose);
+        let actuations = out
+            .iter()
+            .filter(|o| matches!(o, Output::Actuation { .. }))
+            .count();
+        let safes = out
+            .iter()
+            .filter(|o| matches!(o, Output::MakeSafe { .. }))
+            .count();
+        match policy {
+            PoseLossPolicy::Hold => {
+                assert_eq!(s.mode, Mode::PoseLost { safe: false });
+                assert!(actuations >= 4, "{actuations}");
+                assert_eq!(safes, 0);
+                // Measurements return: running again.
+                run(&mut e, &mut w, 60, 2);
+                assert_eq!(e.snapshot().mode, Mode::Running);
+            }
+            PoseLossPolicy::MakeSafe => {
+                assert_eq!(s.mode, Mode::PoseLost { safe: true });
+                assert_eq!(safes, 1);
+                run(&mut e, &mut w, 60, 2);
+                assert_eq!(e.snapshot().mode, Mode::PoseLost { safe: true });
+                e.handle(1.3, Event::Command(Command::Resume), &mut out)
+                    .unwrap();
+                assert_eq!(e.snapshot().mode, Mode::Running);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_label_dropout_holds_the_attractor_and_says_so() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::Label, 4);
+    let mut out = Vec::new();
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::FreeControl)),
+        &mut out,
+    )
+    .unwrap();
+    run(&mut e, &mut w, 0, 50);
+    assert!(!e.snapshot().holds.no_labels);
+    // The label stream stops: only configuration + ticks (a world without participant).
+    let mut quiet = world(ParticipantLevel::None, 4);
+    let mut out = Vec::new();
+    for k in 50..80 {
+        quiet.step(&mut e, k as f64 * DT, &mut out, None).unwrap();
+    }
+    let s = e.snapshot();
+    assert!(s.holds.no_labels, "{:?}", s.holds);
+    assert!(out.iter().any(|o| matches!(
+        o,
+        Output::Marker(m) if matches!(m.kind, MarkerKind::Hold { active: true, .. })
+    )));
+}
+
+#[test]
+fn a_calibration_run_emits_every_cue_and_keeps_the_attractor_still() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::Label, 1);
+    let mut out = Vec::new();
+    let config = GrazConfig {
+        trials_per_class: 3,
+        ..GrazConfig::default()
+    };
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::Calibration {
+            graz: GrazKind::Imagery,
+            config,
+            seed: 9,
+        })),
+        &mut out,
+    )
+    .unwrap();
+    let a0 = e.snapshot().attractor_m;
+    out.extend(run(&mut e, &mut w, 0, 4000));
+    let cues: Vec<CueClass> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::Marker(m) => match m.kind {
+                MarkerKind::Graz {
+                    event: GrazEvent::Cue { class, .. },
+                } => Some(class),
+                _ => None,
+            },
+            _ => None,
+        })
+        .collect();
+    assert_eq!(cues.len(), 6);
+    assert_eq!(cues.iter().filter(|c| **c == CueClass::Imagery).count(), 3);
+    assert!(out.iter().any(|o| matches!(
+        o,
+        Output::Marker(m) if matches!(m.kind, MarkerKind::ProtocolEnded { completed: true, .. })
+    )));
+    assert_eq!(e.snapshot().attractor_m, a0);
+    assert!(!e.protocol_running());
+}
+
+#[test]
+fn the_privileged_baseline_reaches_the_paper_setpoints() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::None, 1);
+    let mut out = Vec::new();
+    let steps: Vec<SetpointStep> = paper_sequence(5.0).into_iter().take(4).collect();
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::Setpoint {
+            steps,
+            privileged: true,
+        })),
+        &mut out,
+    )
+    .unwrap();
+    run(&mut e, &mut w, 0, 1001);
+    let r = e.snapshot().setpoint_report.expect("report after the run");
+    assert_eq!(r.steps.len(), 4);
+    for s in &r.steps {
+        assert!(s.success, "{s:?}");
+        assert!(s.response_time_s.unwrap() < 2.0, "{s:?}");
+        assert!(s.final_distance_m < 5e-4, "{s:?}");
+    }
+    assert!((r.success_rate - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn keyboard_input_needs_the_operator_and_moves_one_step() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::None, 1);
+    let mut out = Vec::new();
+    run(&mut e, &mut w, 0, 5);
+    let t = 0.1;
+    assert!(matches!(
+        e.handle(
+            t,
+            Event::Command(Command::Key(softbci_core::engine::KeyInput::Positive)),
+            &mut out
+        ),
+        Err(EngineError::Conflict(_))
+    ));
+    e.handle(
+        t,
+        Event::Command(Command::SetAttractor([0.0, 0.15])),
+        &mut out,
+    )
+    .unwrap();
+    e.handle(t, Event::Command(Command::SetKeyboard(true)), &mut out)
+        .unwrap();
+    let a = e.snapshot().attractor_m;
+    e.handle(
+        t,
+        Event::Command(Command::Key(softbci_core::engine::KeyInput::Positive)),
+        &mut out,
+    )
+    .unwrap();
+    let b = e.snapshot().attractor_m;
+    // Right on the screen = −x in the base frame, 0.2 mm.
+    assert!(
+        (b[0] - (a[0] - 2e-4)).abs() < 1e-12 && b[1] == a[1],
+        "{a:?} -> {b:?}"
+    );
+}
+
+#[test]
+fn the_signal_level_participant_trained_decoder_drives_the_attractor() {
+    // 1. A simulated Graz calibration (imagery, 20 trials per class) and a jaw run (10 per class).
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut w = world(ParticipantLevel::Signal, 21);
+    let mut recordings = Vec::new();
+    let mut k = 0usize;
+    for (graz, trials, seed) in [(GrazKind::Imagery, 20, 1u64), (GrazKind::Jaw, 10, 2)] {
+        let mut out = Vec::new();
+        let config = GrazConfig {
+            trials_per_class: trials,
+            ..GrazConfig::default()
+        };
+        let t0 = k as f64 * DT;
+        e.handle(
+            t0,
+            Event::Command(Command::Start(Protocol::Calibration { graz, config, seed })),
+            &mut out,
+        )
+        .unwrap();
+        let mut eeg = Vec::new();
+        while e.protocol_running() {
+            w.step(&mut e, k as f64 * DT, &mut out, Some(&mut eeg))
+                .unwrap();
+            k += 1;
+        }
+        let cues: Vec<Cue> = out
+            .iter()
+            .filter_map(|o| match o {
+                Output::Marker(m) => match m.kind {
+                    MarkerKind::Graz {
+                        event: GrazEvent::Cue { class, .. },
+                    } => Some(Cue {
+                        t_secs: m.t_secs,
+                        label: match class {
+                            CueClass::Rest => CueLabel::Rest,
+                            CueClass::Imagery => CueLabel::Imagery,
+                            CueClass::Relax => CueLabel::NoClench,
+                            CueClass::Clench => CueLabel::Clench,
+                        },
+                    }),
+                    _ => None,
+                },
+                _ => None,
+            })
+            .collect();
+        recordings.push(TrainingRecording {
+            name: format!("{graz:?}"),
+            t0_secs: eeg[0].0,
+            samples: eeg.iter().map(|(_, f)| *f).collect(),
+            cues,
+        });
+    }
+    let (model, report) = decode::train(&recordings, &DecoderConfig::paper()).unwrap();
+    let imagery = report.imagery.as_ref().unwrap();
+    let jaw = report.jaw.as_ref().unwrap();
+    assert!(
+        imagery.trialwise_cv.window_metrics.balanced_accuracy > 0.75,
+        "imagery CV {:?}",
+        imagery.trialwise_cv.window_metrics
+    );
+    assert!(
+        jaw.trialwise_cv.window_metrics.balanced_accuracy > 0.85,
+        "jaw CV {:?}",
+        jaw.trialwise_cv.window_metrics
+    );
+    // 2. Free control with the trained decoder on the participant's live EEG.
+    let mut out = Vec::new();
+    let t = k as f64 * DT;
+    e.handle(
+        t,
+        Event::Command(Command::LoadDecoder(Box::new(model))),
+        &mut out,
+    )
+    .unwrap();
+    e.handle(
+        t,
+        Event::Command(Command::Start(Protocol::FreeControl)),
+        &mut out,
+    )
+    .unwrap();
+    let goal = [-0.015, 0.15];
+    e.handle(t, Event::Command(Command::SetGoal(Some(goal))), &mut out)
+        .unwrap();
+    let d0 = dist(e.snapshot().attractor_m, goal);
+    run(&mut e, &mut w, k, 60 * 50);
+    let s = e.snapshot();
+    assert!(s.decoding && s.counters.labels > 900, "{:?}", s.counters);
+    let d1 = dist(s.attractor_m, goal);
+    assert!(
+        d1 < 0.5 * d0,
+        "attractor went from {d0} to {d1} m from the goal"
+    );
+    assert!(
+        s.latency.end_to_end.p99_secs <= DT + 1e-3,
+        "{:?}",
+        s.latency
+    );
+}
+
+#[test]
+fn label_participants_with_other_error_models_still_run() {
+    // Sanity of the configuration path used by the paper-fit experiments.
+    let cfg = WorldConfig {
+        level: ParticipantLevel::Label,
+        label: LabelParticipantConfig {
+            imagery: ConfusionModel {
+                accuracy: 0.6,
+                error_correlation: 0.7,
+            },
+            ..LabelParticipantConfig::default()
+        },
+        ..WorldConfig::default()
+    };
+    let mut w = SimWorld::new(cfg).unwrap();
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut out = Vec::new();
+    e.handle(
+        0.0,
+        Event::Command(Command::Start(Protocol::FreeControl)),
+        &mut out,
+    )
+    .unwrap();
+    run(&mut e, &mut w, 0, 100);
+    assert!(e.snapshot().counters.labels > 30);
+}
