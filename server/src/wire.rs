@@ -1,14 +1,782 @@
-//! JSON types exchanged with the browser. Mirrored in `web/js/protocol.js`; change both together.
+//! JSON types exchanged with the browser and REST clients. Mirrored in `web/js/protocol.js`;
+//! change both together.
 //!
-//! Field names carry their units (`_m`, `_rad`, `_secs`); messages are tagged enums.
+//! Field names carry their units (`_m`, `_rad`, `_secs`, `_ms`, `_n_per_m`); messages pushed on
+//! the WebSocket are tagged by `"type"`. Core types are converted here, never serialized to the
+//! browser directly, so a refactor inside `softbci-core` cannot silently change the protocol.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use softbci_core::bmi::{Axis, NoMotion, PlannerConfig};
+use softbci_core::control::ImpedanceGains;
+use softbci_core::engine::{self, LatencySummary, Marker, MarkerKind, Mode, Snapshot};
+use softbci_core::experiment::graz::{CueClass, GrazEvent};
+use softbci_core::model::{HsaModel, RobotShape};
+use softbci_core::quality::{ChannelQuality, QualityStatus};
+use utoipa::ToSchema;
 
 /// `GET /api/health`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct Health {
     /// Always `"ok"` while the server answers.
-    pub status: &'static str,
+    pub status: String,
     /// Server version (the package version).
-    pub version: &'static str,
+    pub version: String,
+}
+
+/// A messages pushed on `/ws`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerMsg {
+    /// Sent once, first: what does not change.
+    Scene(Scene),
+    /// The latest state, at the snapshot rate.
+    Snapshot(Box<StateFrame>),
+    /// A timeline marker (cues, steps, e-stop, axis changes), as it happens.
+    Marker(MarkerMsg),
+}
+
+/// Static scene: workspace, robot geometry, view settings.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct Scene {
+    /// Always `"m"`: every coordinate is metres in the robot base frame (x lateral, y from the
+    /// base down the hanging robot).
+    pub units: String,
+    /// Operational workspace polygon (steady-state actuation sweeps), m.
+    pub workspace_m: Vec<[f64; 2]>,
+    /// The original display's polynomial workspace, m.
+    pub workspace_polynomial_m: Vec<[f64; 2]>,
+    /// Robot geometry.
+    pub robot: RobotGeometry,
+    /// Projection view settings.
+    pub view: ViewSettings,
+    /// Control rate, Hz.
+    pub control_rate_hz: f64,
+    /// Snapshot rate, Hz.
+    pub snapshot_rate_hz: f64,
+    /// Server version.
+    pub version: String,
+}
+
+/// Robot dimensions for drawing.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct RobotGeometry {
+    /// Proximal cap length, m.
+    pub lpc_m: f64,
+    /// Deformable length, m.
+    pub l_m: f64,
+    /// Distal cap length, m.
+    pub ldc_m: f64,
+    /// Rod outer radius, m.
+    pub rod_radius_m: f64,
+    /// Platform width × height, m.
+    pub platform_size_m: [f64; 2],
+    /// Maximum twist, rad.
+    pub phi_max_rad: f64,
+}
+
+/// How the projection is drawn.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ViewSettings {
+    /// Mirror x (the original: robot base x grows to the left on screen).
+    pub mirror_x: bool,
+    /// Base at the top of the screen (the robot hangs); false draws it at the bottom.
+    pub base_at_top: bool,
+    /// Half-width of the drawn area around the robot, m (the original: 0.098).
+    pub half_extent_m: f64,
+    /// Draw the workspace as the polynomial (original) instead of the sweep polygon.
+    pub polynomial_workspace: bool,
+}
+
+impl Default for ViewSettings {
+    fn default() -> Self {
+        Self {
+            mirror_x: true,
+            base_at_top: true,
+            half_extent_m: 0.098,
+            polynomial_workspace: false,
+        }
+    }
+}
+
+/// The robot's shape as drawn.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct RobotFrame {
+    /// Both rod centrelines including the caps, m.
+    pub rods_m: [Vec<[f64; 2]>; 2],
+    /// Platform centre, m.
+    pub platform_center_m: [f64; 2],
+    /// Platform orientation, rad.
+    pub platform_theta_rad: f64,
+    /// End-effector position, m.
+    pub ee_m: [f64; 2],
+    /// End-effector orientation, rad.
+    pub ee_theta_rad: f64,
+}
+
+impl From<&RobotShape> for RobotFrame {
+    fn from(s: &RobotShape) -> Self {
+        Self {
+            rods_m: s.rods.clone(),
+            platform_center_m: s.platform.center_m,
+            platform_theta_rad: s.platform.theta_rad,
+            ee_m: [s.end_effector.x_m, s.end_effector.y_m],
+            ee_theta_rad: s.end_effector.theta_rad,
+        }
+    }
+}
+
+/// Robot-side mode.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ModeMsg {
+    /// No measurement yet.
+    WaitingForRobot,
+    /// Controlling.
+    Running,
+    /// The pose measurement is lost.
+    PoseLost {
+        /// The robot was made safe (else the last command is held).
+        safe: bool,
+    },
+    /// E-stopped by the operator.
+    EStopped,
+    /// A device fault made the robot safe.
+    Faulted {
+        /// Device.
+        source: String,
+        /// What it said.
+        message: String,
+    },
+}
+
+impl From<&Mode> for ModeMsg {
+    fn from(m: &Mode) -> Self {
+        match m {
+            Mode::WaitingForRobot => Self::WaitingForRobot,
+            Mode::Running => Self::Running,
+            Mode::PoseLost { safe } => Self::PoseLost { safe: *safe },
+            Mode::EStopped => Self::EStopped,
+            Mode::Faulted { source, message } => Self::Faulted {
+                source: format!("{source:?}").to_lowercase(),
+                message: message.clone(),
+            },
+        }
+    }
+}
+
+/// A classifier's latest output.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+pub struct LabelMsg {
+    /// When it arrived, s (engine clock).
+    pub t_secs: f64,
+    /// Positive class (imagery / clench).
+    pub positive: bool,
+    /// Probability of the positive class.
+    pub probability: Option<f64>,
+}
+
+impl From<&engine::LastLabel> for LabelMsg {
+    fn from(l: &engine::LastLabel) -> Self {
+        Self {
+            t_secs: l.t_secs,
+            positive: l.positive,
+            probability: l.probability,
+        }
+    }
+}
+
+/// Latency of one stage, ms.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+pub struct LatencyMsg {
+    /// Samples.
+    pub count: u64,
+    /// Median, ms.
+    pub p50_ms: f64,
+    /// 99th percentile, ms.
+    pub p99_ms: f64,
+    /// Maximum, ms.
+    pub max_ms: f64,
+    /// Mean, ms.
+    pub mean_ms: f64,
+}
+
+impl From<&LatencySummary> for LatencyMsg {
+    fn from(s: &LatencySummary) -> Self {
+        Self {
+            count: s.count,
+            p50_ms: s.p50_secs * 1e3,
+            p99_ms: s.p99_secs * 1e3,
+            max_ms: s.max_secs * 1e3,
+            mean_ms: s.mean_secs * 1e3,
+        }
+    }
+}
+
+/// Latency per stage.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+pub struct LatencyStages {
+    /// Last EEG sample of a window → first actuation reflecting its label.
+    pub end_to_end: LatencyMsg,
+    /// Last EEG sample → arrival in the Engine.
+    pub acquisition: LatencyMsg,
+    /// Label in the Engine → control tick.
+    pub to_tick: LatencyMsg,
+}
+
+/// Cartesian impedance in force (full matrices, row-major).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+pub struct ImpedanceMsg {
+    /// Stiffness, N/m.
+    pub kp_n_per_m: [[f64; 2]; 2],
+    /// Damping, N·s/m.
+    pub kd_ns_per_m: [[f64; 2]; 2],
+}
+
+impl From<&ImpedanceGains> for ImpedanceMsg {
+    fn from(g: &ImpedanceGains) -> Self {
+        let a = |m: &softbci_core::model::Mat2| [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]];
+        Self {
+            kp_n_per_m: a(g.kp()),
+            kd_ns_per_m: a(g.kd()),
+        }
+    }
+}
+
+/// Planner settings in force.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+pub struct PlannerMsg {
+    /// Attractor step per label, mm.
+    pub step_mm: f64,
+    /// Start position, m.
+    pub start_m: [f64; 2],
+    /// Clamp to the workspace.
+    pub clamp_to_workspace: bool,
+    /// Probability dead band around 0.5.
+    pub dead_band: f64,
+    /// Jaw history length, labels.
+    pub jaw_window_labels: usize,
+    /// Fraction of clench labels that toggles the axis.
+    pub jaw_ratio: f64,
+    /// Labels after a toggle before the next.
+    pub jaw_refractory_labels: usize,
+}
+
+impl From<&PlannerConfig> for PlannerMsg {
+    fn from(p: &PlannerConfig) -> Self {
+        Self {
+            step_mm: p.step_m * 1e3,
+            start_m: p.start_m,
+            clamp_to_workspace: p.clamp_to_workspace,
+            dead_band: p.dead_band,
+            jaw_window_labels: p.jaw.window_labels,
+            jaw_ratio: p.jaw.ratio,
+            jaw_refractory_labels: p.jaw.refractory_labels,
+        }
+    }
+}
+
+/// Signal quality of one derivation.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+pub struct QualityMsg {
+    /// RMS above 1 Hz, µV.
+    pub rms_uv: f64,
+    /// Mains power / broadband power.
+    pub line_ratio: f64,
+    /// 25–45 Hz RMS, µV.
+    pub emg_uv: f64,
+    /// Flat line.
+    pub flat: bool,
+    /// Railing.
+    pub railing: bool,
+    /// `unknown`, `good`, `warn`, `bad`.
+    pub status: String,
+}
+
+impl From<&ChannelQuality> for QualityMsg {
+    fn from(q: &ChannelQuality) -> Self {
+        Self {
+            rms_uv: q.rms_uv,
+            line_ratio: q.line_ratio,
+            emg_uv: q.emg_uv,
+            flat: q.flat,
+            railing: q.railing,
+            status: match q.status {
+                QualityStatus::Unknown => "unknown",
+                QualityStatus::Good => "good",
+                QualityStatus::Warn => "warn",
+                QualityStatus::Bad => "bad",
+            }
+            .into(),
+        }
+    }
+}
+
+/// The running protocol.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ProtocolMsg {
+    /// Name (`free_control`, `imagery_calibration`, `jaw_calibration`, `setpoint_regulation`,
+    /// `privileged_baseline`, `adl_task`).
+    pub name: String,
+    /// Start, s.
+    pub started_secs: f64,
+    /// Trial or step index.
+    pub index: usize,
+    /// Trials or steps in all.
+    pub total: usize,
+    /// Time in the current step or trial, s.
+    pub in_step_secs: f64,
+    /// Whole length, s (0 for open-ended).
+    pub duration_secs: f64,
+    /// What the cue page shows now: `fixation`, `beep`, `cue`, `imagery`, `rest`.
+    pub cue_phase: Option<String>,
+    /// Cued class: `rest`, `imagery`, `relax`, `clench`.
+    pub cue_class: Option<String>,
+}
+
+/// Controller internals of the last tick.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ControlMsg {
+    /// Generalized torque.
+    pub tau: [f64; 3],
+    /// Cartesian force, N.
+    pub f_n: [f64; 2],
+    /// Attractor − end effector, m.
+    pub e_m: [f64; 2],
+    /// LM iterations.
+    pub lm_iterations: u32,
+    /// ‖α − τ‖ at the solution.
+    pub lm_residual: f64,
+    /// LM stop reason.
+    pub lm_stop: String,
+}
+
+/// Real-time loop figures.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, ToSchema)]
+pub struct LoopMsg {
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Ticks skipped because the loop was late (never bursted).
+    pub missed_ticks: u64,
+    /// Tick wake-up lateness p99, ms.
+    pub jitter_p99_ms: f64,
+    /// Tick wake-up lateness max, ms.
+    pub jitter_max_ms: f64,
+    /// Engine compute per tick p99, ms.
+    pub compute_p99_ms: f64,
+    /// Recorder messages dropped (a full queue; should stay 0).
+    pub recorder_dropped: u64,
+}
+
+/// The current recording session.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct SessionMsg {
+    /// Folder name under the recordings folder.
+    pub folder: String,
+    /// Session kind.
+    pub kind: String,
+    /// Start, s (engine clock).
+    pub started_secs: f64,
+    /// EEG samples written.
+    pub eeg_samples: u64,
+}
+
+/// Setpoint metrics so far.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct SetpointMsg {
+    /// Fraction of steps reached within the radius.
+    pub success_rate: f64,
+    /// Mean response time of the successful steps, s.
+    pub mean_response_time_s: Option<f64>,
+    /// Per step: reached, response time (s).
+    pub steps: Vec<(bool, Option<f64>)>,
+}
+
+/// Everything the projection and the dashboard draw.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct StateFrame {
+    /// Engine time, s.
+    pub t_secs: f64,
+    /// Robot-side mode.
+    pub mode: ModeMsg,
+    /// Attractor holds: `no_eeg`, `no_labels`, `no_pose`.
+    pub holds: Vec<String>,
+    /// Running protocol.
+    pub protocol: Option<ProtocolMsg>,
+    /// Robot shape (when measured).
+    pub robot: Option<RobotFrame>,
+    /// Attractor, m.
+    pub attractor_m: [f64; 2],
+    /// Goal shown to the participant, m.
+    pub goal_m: Option<[f64; 2]>,
+    /// Active axis, `x` or `y`.
+    pub axis: String,
+    /// q.
+    pub q: Option<[f64; 3]>,
+    /// q̇.
+    pub q_dot: Option<[f64; 3]>,
+    /// Commanded φ, rad.
+    pub phi_cmd_rad: [f64; 2],
+    /// Unsaturated LM φ, rad.
+    pub phi_unsat_rad: [f64; 2],
+    /// Present φ from the servos, rad.
+    pub phi_present_rad: Option<[f64; 2]>,
+    /// Imagery classifier.
+    pub imagery: Option<LabelMsg>,
+    /// Jaw classifier.
+    pub jaw: Option<LabelMsg>,
+    /// Clench fraction of the jaw history.
+    pub clench_fraction: f64,
+    /// Why the last label did not move the attractor.
+    pub no_motion: Option<String>,
+    /// Keyboard control on.
+    pub keyboard: bool,
+    /// A decoder is loaded.
+    pub decoding: bool,
+    /// Controller internals.
+    pub control: Option<ControlMsg>,
+    /// Impedance in force.
+    pub impedance: ImpedanceMsg,
+    /// Planner in force.
+    pub planner: PlannerMsg,
+    /// Latency.
+    pub latency: LatencyStages,
+    /// Signal quality per derivation.
+    pub quality: Vec<QualityMsg>,
+    /// Labels accepted.
+    pub labels: u64,
+    /// Events rejected.
+    pub rejected: u64,
+    /// Last rejection: time and reason.
+    pub last_rejection: Option<(f64, String)>,
+    /// Last controller failure.
+    pub last_control_error: Option<(f64, String)>,
+    /// Real-time loop.
+    #[serde(rename = "loop")]
+    pub loop_stats: LoopMsg,
+    /// Recording.
+    pub session: Option<SessionMsg>,
+    /// Setpoint metrics.
+    pub setpoint: Option<SetpointMsg>,
+}
+
+fn axis_name(a: Axis) -> String {
+    match a {
+        Axis::X => "x",
+        Axis::Y => "y",
+    }
+    .into()
+}
+
+fn cue_name(c: CueClass) -> String {
+    match c {
+        CueClass::Rest => "rest",
+        CueClass::Imagery => "imagery",
+        CueClass::Relax => "relax",
+        CueClass::Clench => "clench",
+    }
+    .into()
+}
+
+impl StateFrame {
+    /// Builds the frame from the Engine's snapshot (and the robot shape from its model).
+    pub fn from_snapshot(
+        s: &Snapshot,
+        model: &HsaModel,
+        loop_stats: LoopMsg,
+        session: Option<SessionMsg>,
+    ) -> Self {
+        let robot = s.q.map(|q| {
+            let shape = model.shape(&softbci_core::model::Vec3::from(q), 25);
+            RobotFrame::from(&shape)
+        });
+        let mut holds = Vec::new();
+        if s.holds.no_eeg {
+            holds.push("no_eeg".into());
+        }
+        if s.holds.no_labels {
+            holds.push("no_labels".into());
+        }
+        if s.holds.no_pose {
+            holds.push("no_pose".into());
+        }
+        let protocol = s.protocol.as_ref().map(|p| {
+            let (phase, class) = match p.graz_event {
+                Some(GrazEvent::Fixation { .. }) => (Some("fixation"), None),
+                Some(GrazEvent::Beep { .. }) => (Some("beep"), None),
+                Some(GrazEvent::Cue { class, .. }) => (Some("cue"), Some(class)),
+                Some(GrazEvent::CueOff { .. }) => (Some("imagery"), p.cue.or(None)),
+                Some(GrazEvent::TrialEnd { .. }) | Some(GrazEvent::RunStart) => (Some("rest"), None),
+                Some(GrazEvent::RunEnd) | None => (None, None),
+            };
+            ProtocolMsg {
+                name: p.name.clone(),
+                started_secs: p.started_secs,
+                index: p.index,
+                total: p.total,
+                in_step_secs: p.in_step_secs,
+                duration_secs: p.duration_secs,
+                cue_phase: phase.map(str::to_owned),
+                cue_class: class.map(cue_name),
+            }
+        });
+        Self {
+            t_secs: s.t_secs,
+            mode: ModeMsg::from(&s.mode),
+            holds,
+            protocol,
+            robot,
+            attractor_m: s.attractor_m,
+            goal_m: s.goal_m,
+            axis: axis_name(s.axis),
+            q: s.q,
+            q_dot: s.q_dot,
+            phi_cmd_rad: s.phi_cmd_rad,
+            phi_unsat_rad: s.phi_unsat_rad,
+            phi_present_rad: s.phi_present_rad,
+            imagery: s.imagery.as_ref().map(LabelMsg::from),
+            jaw: s.jaw.as_ref().map(LabelMsg::from),
+            clench_fraction: s.clench_fraction,
+            no_motion: s.last_no_motion.map(|n| {
+                match n {
+                    NoMotion::Clenching => "clenching",
+                    NoMotion::DeadBand => "dead_band",
+                    NoMotion::AtWorkspaceBoundary => "at_workspace_boundary",
+                }
+                .into()
+            }),
+            keyboard: s.keyboard,
+            decoding: s.decoding,
+            control: s.control.as_ref().map(|c| ControlMsg {
+                tau: c.tau,
+                f_n: c.f_n,
+                e_m: c.e_m,
+                lm_iterations: c.lm_iterations,
+                lm_residual: c.lm_residual,
+                lm_stop: format!("{:?}", c.lm_stop),
+            }),
+            impedance: ImpedanceMsg::from(&s.gains),
+            planner: PlannerMsg::from(&s.planner),
+            latency: LatencyStages {
+                end_to_end: LatencyMsg::from(&s.latency.end_to_end),
+                acquisition: LatencyMsg::from(&s.latency.acquisition),
+                to_tick: LatencyMsg::from(&s.latency.to_tick),
+            },
+            quality: s.quality.iter().map(QualityMsg::from).collect(),
+            labels: s.counters.labels,
+            rejected: s.counters.rejected,
+            last_rejection: s.last_rejection.clone(),
+            last_control_error: s.last_control_error.clone(),
+            loop_stats,
+            session,
+            setpoint: s.setpoint_report.as_ref().map(|r| SetpointMsg {
+                success_rate: r.success_rate,
+                mean_response_time_s: r.mean_response_time_s,
+                steps: r
+                    .steps
+                    .iter()
+                    .map(|st| (st.success, st.response_time_s))
+                    .collect(),
+            }),
+        }
+    }
+}
+
+/// A timeline marker as pushed on `/ws`.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct MarkerMsg {
+    /// Engine time, s.
+    pub t_secs: f64,
+    /// Marker kind (`cue`, `fixation`, `beep`, `cue_off`, `trial_end`, `run_start`, `run_end`,
+    /// `protocol_started`, `protocol_ended`, `step_started`, `axis_changed`, `estop`, `resumed`,
+    /// `fault`, `gains_changed`, `planner_changed`, `decoder`, `hold`).
+    pub kind: String,
+    /// Annotation text as written to the EDF+ recording.
+    pub text: String,
+    /// Details (class, index, setpoint, axis, …).
+    pub detail: serde_json::Value,
+}
+
+impl From<&Marker> for MarkerMsg {
+    fn from(m: &Marker) -> Self {
+        use serde_json::json;
+        let (kind, detail) = match &m.kind {
+            MarkerKind::Graz { event } => match event {
+                GrazEvent::RunStart => ("run_start", json!({})),
+                GrazEvent::Fixation { trial } => ("fixation", json!({ "trial": trial })),
+                GrazEvent::Beep { trial } => ("beep", json!({ "trial": trial })),
+                GrazEvent::Cue { trial, class } => {
+                    ("cue", json!({ "trial": trial, "class": cue_name(*class) }))
+                }
+                GrazEvent::CueOff { trial } => ("cue_off", json!({ "trial": trial })),
+                GrazEvent::TrialEnd { trial } => ("trial_end", json!({ "trial": trial })),
+                GrazEvent::RunEnd => ("run_end", json!({})),
+            },
+            MarkerKind::ProtocolStarted { name } => ("protocol_started", json!({ "name": name })),
+            MarkerKind::ProtocolEnded { name, completed } => (
+                "protocol_ended",
+                json!({ "name": name, "completed": completed }),
+            ),
+            MarkerKind::StepStarted { index, setpoint_m } => (
+                "step_started",
+                json!({ "index": index, "setpoint_m": setpoint_m }),
+            ),
+            MarkerKind::AxisChanged { axis, by_jaw } => (
+                "axis_changed",
+                json!({ "axis": axis_name(*axis), "by_jaw": by_jaw }),
+            ),
+            MarkerKind::EStop => ("estop", json!({})),
+            MarkerKind::Resumed => ("resumed", json!({})),
+            MarkerKind::Fault { source, message } => (
+                "fault",
+                json!({ "source": format!("{source:?}").to_lowercase(), "message": message }),
+            ),
+            MarkerKind::GainsChanged => ("gains_changed", json!({})),
+            MarkerKind::PlannerChanged => ("planner_changed", json!({})),
+            MarkerKind::Decoder { loaded } => ("decoder", json!({ "loaded": loaded })),
+            MarkerKind::Hold { what, active } => (
+                "hold",
+                json!({ "what": format!("{what:?}"), "active": active }),
+            ),
+        };
+        Self {
+            t_secs: m.t_secs,
+            kind: kind.into(),
+            text: annotation_text(&m.kind),
+            detail,
+        }
+    }
+}
+
+/// The annotation text of a marker in EDF+ recordings (what MNE shows as the description).
+pub fn annotation_text(kind: &MarkerKind) -> String {
+    match kind {
+        MarkerKind::Graz { event } => event.annotation().into(),
+        MarkerKind::ProtocolStarted { name } => format!("protocol/start/{name}"),
+        MarkerKind::ProtocolEnded { name, completed } => {
+            format!("protocol/{}/{name}", if *completed { "end" } else { "stop" })
+        }
+        MarkerKind::StepStarted { index, .. } => format!("setpoint/step/{index}"),
+        MarkerKind::AxisChanged { axis, .. } => format!("axis/{}", axis_name(*axis)),
+        MarkerKind::EStop => "estop".into(),
+        MarkerKind::Resumed => "resume".into(),
+        MarkerKind::Fault { source, .. } => format!("fault/{}", format!("{source:?}").to_lowercase()),
+        MarkerKind::GainsChanged => "impedance".into(),
+        MarkerKind::PlannerChanged => "planner".into(),
+        MarkerKind::Decoder { loaded } => {
+            if *loaded { "decoder/load" } else { "decoder/unload" }.into()
+        }
+        MarkerKind::Hold { what, active } => format!(
+            "hold/{}/{}",
+            format!("{what:?}").to_lowercase(),
+            if *active { "on" } else { "off" }
+        ),
+    }
+}
+
+/// Largest accepted stiffness eigenvalue, N/m (the paper's ADL uses 500).
+pub const MAX_STIFFNESS_N_PER_M: f64 = 5000.0;
+/// Largest accepted damping eigenvalue, N·s/m (the paper uses 1.5).
+pub const MAX_DAMPING_NS_PER_M: f64 = 100.0;
+
+/// `PUT /api/impedance`: isotropic gains, an oriented stiffness, or full matrices.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ImpedanceRequest {
+    /// `Kp = kp·I`, `Kd = kd·I`.
+    Isotropic {
+        /// Stiffness, N/m, in (0, 5000].
+        kp_n_per_m: f64,
+        /// Damping, N·s/m, in (0, 100].
+        kd_ns_per_m: f64,
+    },
+    /// `Kp = R(θ⊥) diag(k⊥, k∥) R(θ⊥)ᵀ`, `Kd = kd·I` (the paper's ADL: 500, 50, 1.31).
+    Oriented {
+        /// Stiffness along the normal θ⊥, N/m.
+        k_perp_n_per_m: f64,
+        /// Stiffness along the tangent, N/m.
+        k_par_n_per_m: f64,
+        /// Direction of the stiff axis, rad.
+        theta_perp_rad: f64,
+        /// Damping, N·s/m.
+        kd_ns_per_m: f64,
+    },
+    /// Full symmetric positive definite matrices (row-major).
+    Matrix {
+        /// Stiffness, N/m.
+        kp_n_per_m: [[f64; 2]; 2],
+        /// Damping, N·s/m.
+        kd_ns_per_m: [[f64; 2]; 2],
+    },
+}
+
+/// `PUT /api/planner`: any subset of the planner settings; the others stay.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerRequest {
+    /// Attractor step per label, mm, in (0, 10].
+    pub step_mm: Option<f64>,
+    /// Clamp the attractor to the workspace.
+    pub clamp_to_workspace: Option<bool>,
+    /// Probability dead band around 0.5, in [0, 0.5).
+    pub dead_band: Option<f64>,
+    /// Jaw history length, labels, 1..=512.
+    pub jaw_window_labels: Option<usize>,
+    /// Clench fraction that toggles the axis, in (0, 1].
+    pub jaw_ratio: Option<f64>,
+    /// Labels after a toggle before the next, 0..=10000.
+    pub jaw_refractory_labels: Option<usize>,
+}
+
+/// `PUT /api/setpoint`: the goal shown to the participant in free control (null clears it).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SetpointRequest {
+    /// Goal, base frame, m.
+    pub goal_m: Option<[f64; 2]>,
+}
+
+/// `PUT /api/attractor`: place the attractor (clamped to the workspace when the clamp is on).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AttractorRequest {
+    /// Attractor, base frame, m.
+    pub attractor_m: [f64; 2],
+}
+
+/// `PUT /api/keyboard`: enable or disable keyboard control.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct KeyboardRequest {
+    /// On or off.
+    pub enabled: bool,
+}
+
+/// `POST /api/key`: one key press.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct KeyRequest {
+    /// `positive` (right/up arrow), `negative` (left/down arrow), `switch_axis` (space).
+    pub key: KeyName,
+}
+
+/// A key of the keyboard baseline.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum KeyName {
+    /// Right or up arrow.
+    Positive,
+    /// Left or down arrow.
+    Negative,
+    /// Space.
+    SwitchAxis,
+}
+
+/// Reply of a mutating endpoint that has nothing else to say.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct Accepted {
+    /// Always true.
+    pub ok: bool,
 }

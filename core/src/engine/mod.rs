@@ -922,6 +922,16 @@ impl Engine {
         self.decoder.as_ref()
     }
 
+    /// Planner settings in force.
+    pub fn planner_config(&self) -> PlannerConfig {
+        *self.planner.config()
+    }
+
+    /// Impedance gains in force.
+    pub fn gains(&self) -> ImpedanceGains {
+        *self.controller.gains()
+    }
+
     /// Whether the robot must be safe now (e-stopped, faulted, or safe after pose loss).
     pub fn robot_safe(&self) -> bool {
         matches!(

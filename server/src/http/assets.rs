@@ -2,7 +2,7 @@
 //! and reload), compiled into release builds (the console works offline in a lab).
 
 use axum::{
-    Json, Router,
+    Json,
     http::{StatusCode, Uri, header},
     response::{IntoResponse, Response},
 };
@@ -12,12 +12,8 @@ use rust_embed::RustEmbed;
 #[folder = "../web/"]
 struct Web;
 
-/// Routes for the pages; everything else under `/` falls back to a file lookup.
-pub(super) fn routes() -> Router {
-    Router::new().fallback(static_file)
-}
-
-async fn static_file(uri: Uri) -> Response {
+/// Serves `web/<path>`, `web/<path>/index.html` or a JSON 404.
+pub(super) async fn static_file(uri: Uri) -> Response {
     let path = uri.path().trim_start_matches('/');
     let candidates = if path.is_empty() {
         vec!["index.html".to_owned()]
@@ -41,7 +37,9 @@ async fn static_file(uri: Uri) -> Response {
     }
     (
         StatusCode::NOT_FOUND,
-        Json(serde_json::json!({ "error": format!("no such page: {}", uri.path()) })),
+        Json(super::error::ErrorBody {
+            error: format!("no such page: {}", uri.path()),
+        }),
     )
         .into_response()
 }

@@ -1,16 +1,62 @@
-//! The HTTP application: a plain function of its state so tests can drive it without a socket.
+//! The HTTP application: pages, REST API, WebSocket. [`router`] is a plain function of its state
+//! so tests can drive it without a socket.
+//!
+//! Every mutating endpoint takes the [`extract::Operator`] extractor (Bearer token); viewing
+//! pages, `GET` endpoints and the WebSocket are read-only and need none.
 
+mod api;
 mod assets;
+pub mod error;
+pub mod extract;
+mod openapi;
+mod ws;
 
-use axum::{Json, Router, routing::get};
+use std::sync::Arc;
 
-use crate::wire;
+use axum::{
+    Router,
+    routing::{get, post},
+};
+
+use crate::live::LiveHandle;
+
+pub use openapi::ApiDoc;
+
+/// What every handler can reach.
+#[derive(Clone)]
+pub struct AppState {
+    /// The operator token (never logged).
+    pub token: Arc<str>,
+    /// The control loop.
+    pub live: LiveHandle,
+}
+
+impl std::fmt::Debug for AppState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AppState")
+            .field("token", &"<redacted>")
+            .finish_non_exhaustive()
+    }
+}
 
 /// Builds the app.
-pub fn router() -> Router {
+pub fn router(state: AppState) -> Router {
     Router::new()
-        .route("/api/health", get(health))
-        .merge(assets::routes())
+        .route("/api/health", get(api::health))
+        .route("/api/state", get(api::state))
+        .route("/api/scene", get(api::scene))
+        .route("/api/impedance", get(api::get_impedance).put(api::put_impedance))
+        .route("/api/planner", get(api::get_planner).put(api::put_planner))
+        .route("/api/setpoint", axum::routing::put(api::put_setpoint))
+        .route("/api/attractor", axum::routing::put(api::put_attractor))
+        .route("/api/keyboard", axum::routing::put(api::put_keyboard))
+        .route("/api/key", post(api::post_key))
+        .route("/api/estop", post(api::estop))
+        .route("/api/resume", post(api::resume))
+        .route("/api/openapi.json", get(openapi::openapi_json))
+        .route("/ws", get(ws::upgrade))
+        .fallback(assets::static_file)
+        .with_state(state)
 }
 
 /// Serves [`router`] on `listener` until `shutdown` is cancelled.
@@ -19,64 +65,10 @@ pub fn router() -> Router {
 /// The I/O error that ended the server.
 pub async fn serve(
     listener: tokio::net::TcpListener,
+    state: AppState,
     shutdown: tokio_util::sync::CancellationToken,
 ) -> std::io::Result<()> {
-    axum::serve(listener, router())
+    axum::serve(listener, router(state))
         .with_graceful_shutdown(shutdown.cancelled_owned())
         .await
-}
-
-async fn health() -> Json<wire::Health> {
-    Json(wire::Health {
-        status: "ok",
-        version: env!("CARGO_PKG_VERSION"),
-    })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use axum::body::Body;
-    use axum::http::{Request, StatusCode};
-    use http_body_util::BodyExt;
-    use tower::ServiceExt;
-
-    async fn get_text(path: &str) -> (StatusCode, String, Option<String>) {
-        let resp = router()
-            .oneshot(Request::get(path).body(Body::empty()).unwrap())
-            .await
-            .unwrap();
-        let status = resp.status();
-        let ctype = resp
-            .headers()
-            .get("content-type")
-            .map(|v| v.to_str().unwrap().to_owned());
-        let bytes = resp.into_body().collect().await.unwrap().to_bytes();
-        (status, String::from_utf8_lossy(&bytes).into_owned(), ctype)
-    }
-
-    #[tokio::test]
-    async fn health_reports_ok_and_version() {
-        let (status, body, _) = get_text("/api/health").await;
-        assert_eq!(status, StatusCode::OK);
-        let v: serde_json::Value = serde_json::from_str(&body).unwrap();
-        assert_eq!(v["status"], "ok");
-        assert_eq!(v["version"], env!("CARGO_PKG_VERSION"));
-    }
-
-    #[tokio::test]
-    async fn the_index_page_is_served_as_html() {
-        let (status, body, ctype) = get_text("/").await;
-        assert_eq!(status, StatusCode::OK);
-        assert!(ctype.unwrap().starts_with("text/html"));
-        assert!(body.contains("softbci"));
-    }
-
-    #[tokio::test]
-    async fn unknown_paths_are_404_with_a_json_message() {
-        let (status, body, _) = get_text("/no/such/page").await;
-        assert_eq!(status, StatusCode::NOT_FOUND);
-        let v: serde_json::Value = serde_json::from_str(&body).unwrap();
-        assert!(v["error"].as_str().unwrap().contains("/no/such/page"));
-    }
 }

@@ -1,0 +1,286 @@
+//! REST handlers. Mutating handlers take [`Operator`] (the token) and go through the control
+//! loop, which validates against the running state and either applies the change whole or
+//! rejects it and changes nothing.
+
+use axum::{Json, extract::State};
+use softbci_core::bmi::PlannerConfig;
+use softbci_core::control::ImpedanceGains;
+use softbci_core::engine::{Command, EngineError, KeyInput};
+use softbci_core::model::Mat2;
+use tokio::sync::oneshot;
+
+use super::AppState;
+use super::error::{ApiError, ErrorBody};
+use super::extract::{ApiJson, Operator};
+use crate::live::Request;
+use crate::wire::{
+    self, Accepted, AttractorRequest, Health, ImpedanceMsg, ImpedanceRequest, KeyName,
+    KeyRequest, KeyboardRequest, PlannerMsg, PlannerRequest, SetpointRequest, StateFrame,
+};
+
+impl From<EngineError> for ApiError {
+    fn from(e: EngineError) -> Self {
+        match e {
+            EngineError::Conflict(m) => ApiError::Conflict(m),
+            other => ApiError::Invalid(other.to_string()),
+        }
+    }
+}
+
+/// Sends a command to the loop and waits for its verdict.
+pub(super) async fn command(state: &AppState, command: Command) -> Result<(), ApiError> {
+    let (reply, rx) = oneshot::channel();
+    state
+        .live
+        .requests
+        .send(Request::Engine { command, reply })
+        .await
+        .map_err(|_| ApiError::Unavailable)?;
+    rx.await.map_err(|_| ApiError::Unavailable)?.map_err(ApiError::from)
+}
+
+/// Runs `f` on the loop and returns its result.
+pub(super) async fn job<T: Send + 'static>(
+    state: &AppState,
+    f: impl FnOnce(
+        &mut softbci_core::engine::Engine,
+        f64,
+        &mut Vec<softbci_core::engine::Output>,
+    ) -> Result<T, ApiError>
+    + Send
+    + 'static,
+) -> Result<T, ApiError> {
+    let (tx, rx) = oneshot::channel();
+    state
+        .live
+        .requests
+        .send(Request::Job(Box::new(move |engine, t, out| {
+            let _ = tx.send(f(engine, t, out));
+        })))
+        .await
+        .map_err(|_| ApiError::Unavailable)?;
+    rx.await.map_err(|_| ApiError::Unavailable)?
+}
+
+/// Server health.
+#[utoipa::path(get, path = "/api/health", tag = "state",
+    responses((status = 200, body = Health)))]
+pub(super) async fn health() -> Json<Health> {
+    Json(Health {
+        status: "ok".into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+    })
+}
+
+/// The latest state (what the projection and dashboard draw).
+#[utoipa::path(get, path = "/api/state", tag = "state",
+    responses((status = 200, body = StateFrame)))]
+pub(super) async fn state(State(state): State<AppState>) -> Json<StateFrame> {
+    let frame = state.live.state.borrow().clone();
+    Json((*frame).clone())
+}
+
+/// The static scene (workspace, robot geometry, view settings).
+#[utoipa::path(get, path = "/api/scene", tag = "state",
+    responses((status = 200, body = wire::Scene)))]
+pub(super) async fn scene(State(state): State<AppState>) -> Json<wire::Scene> {
+    Json((*state.live.scene).clone())
+}
+
+/// The Cartesian impedance in force.
+#[utoipa::path(get, path = "/api/impedance", tag = "control",
+    responses((status = 200, body = ImpedanceMsg)))]
+pub(super) async fn get_impedance(State(state): State<AppState>) -> Result<Json<ImpedanceMsg>, ApiError> {
+    let g = job(&state, |engine, _, _| Ok(engine.gains())).await?;
+    Ok(Json(ImpedanceMsg::from(&g)))
+}
+
+fn spd_range(field: &str, m: &Mat2, max: f64) -> Result<(), ApiError> {
+    let eig = m.symmetric_eigen().eigenvalues;
+    let hi = eig.max();
+    if hi > max {
+        return Err(ApiError::Invalid(format!(
+            "{field}: largest eigenvalue {hi} exceeds the documented maximum {max}"
+        )));
+    }
+    Ok(())
+}
+
+/// Validates an impedance request into gains.
+pub(crate) fn gains_from_request(req: &ImpedanceRequest) -> Result<ImpedanceGains, ApiError> {
+    let invalid = |e: softbci_core::control::ControlError| ApiError::Invalid(e.to_string());
+    let g = match *req {
+        ImpedanceRequest::Isotropic {
+            kp_n_per_m,
+            kd_ns_per_m,
+        } => ImpedanceGains::isotropic(kp_n_per_m, kd_ns_per_m).map_err(invalid)?,
+        ImpedanceRequest::Oriented {
+            k_perp_n_per_m,
+            k_par_n_per_m,
+            theta_perp_rad,
+            kd_ns_per_m,
+        } => ImpedanceGains::oriented(k_perp_n_per_m, k_par_n_per_m, theta_perp_rad, kd_ns_per_m)
+            .map_err(invalid)?,
+        ImpedanceRequest::Matrix {
+            kp_n_per_m,
+            kd_ns_per_m,
+        } => {
+            let m = |a: [[f64; 2]; 2]| Mat2::new(a[0][0], a[0][1], a[1][0], a[1][1]);
+            ImpedanceGains::new(m(kp_n_per_m), m(kd_ns_per_m)).map_err(invalid)?
+        }
+    };
+    spd_range("kp_n_per_m", g.kp(), wire::MAX_STIFFNESS_N_PER_M)?;
+    spd_range("kd_ns_per_m", g.kd(), wire::MAX_DAMPING_NS_PER_M)?;
+    Ok(g)
+}
+
+/// Sets the Cartesian impedance: isotropic, oriented (k⊥, k∥, θ⊥) or full SPD matrices.
+#[utoipa::path(put, path = "/api/impedance", tag = "control", request_body = ImpedanceRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = ImpedanceMsg), (status = 401, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+pub(super) async fn put_impedance(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<ImpedanceRequest>,
+) -> Result<Json<ImpedanceMsg>, ApiError> {
+    let g = gains_from_request(&req)?;
+    command(&state, Command::SetGains(g)).await?;
+    Ok(Json(ImpedanceMsg::from(&g)))
+}
+
+/// The attractor planner's settings.
+#[utoipa::path(get, path = "/api/planner", tag = "control",
+    responses((status = 200, body = PlannerMsg)))]
+pub(super) async fn get_planner(State(state): State<AppState>) -> Result<Json<PlannerMsg>, ApiError> {
+    let p = job(&state, |engine, _, _| Ok(engine.planner_config())).await?;
+    Ok(Json(PlannerMsg::from(&p)))
+}
+
+/// Applies a planner update to the current settings (pure: no engine access).
+pub(crate) fn merge_planner(cur: &PlannerConfig, req: &PlannerRequest) -> Result<PlannerConfig, ApiError> {
+    let mut p = *cur;
+    if let Some(step_mm) = req.step_mm {
+        p.step_m = step_mm * 1e-3;
+    }
+    if let Some(v) = req.clamp_to_workspace {
+        p.clamp_to_workspace = v;
+    }
+    if let Some(v) = req.dead_band {
+        p.dead_band = v;
+    }
+    if let Some(v) = req.jaw_window_labels {
+        p.jaw.window_labels = v;
+    }
+    if let Some(v) = req.jaw_ratio {
+        p.jaw.ratio = v;
+    }
+    if let Some(v) = req.jaw_refractory_labels {
+        if v > 10_000 {
+            return Err(ApiError::Invalid(format!(
+                "jaw_refractory_labels must be at most 10000, got {v}"
+            )));
+        }
+        p.jaw.refractory_labels = v;
+    }
+    p.validate().map_err(|e| ApiError::Invalid(e.to_string()))?;
+    Ok(p)
+}
+
+/// Changes planner settings (any subset): step, workspace clamp, dead band, jaw rule.
+#[utoipa::path(put, path = "/api/planner", tag = "control", request_body = PlannerRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = PlannerMsg), (status = 401, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+pub(super) async fn put_planner(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<PlannerRequest>,
+) -> Result<Json<PlannerMsg>, ApiError> {
+    let p = job(&state, move |engine, t, out| {
+        let next = merge_planner(&engine.planner_config(), &req)?;
+        engine
+            .handle(t, softbci_core::engine::Event::Command(Command::SetPlanner(next)), out)
+            .map_err(ApiError::from)?;
+        Ok(next)
+    })
+    .await?;
+    Ok(Json(PlannerMsg::from(&p)))
+}
+
+/// Shows a goal to the participant in free control (null clears it).
+#[utoipa::path(put, path = "/api/setpoint", tag = "control", request_body = SetpointRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = Accepted), (status = 401, body = ErrorBody),
+        (status = 409, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub(super) async fn put_setpoint(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<SetpointRequest>,
+) -> Result<Json<Accepted>, ApiError> {
+    command(&state, Command::SetGoal(req.goal_m)).await?;
+    Ok(Json(Accepted { ok: true }))
+}
+
+/// Places the attractor.
+#[utoipa::path(put, path = "/api/attractor", tag = "control", request_body = AttractorRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = Accepted), (status = 401, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+pub(super) async fn put_attractor(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<AttractorRequest>,
+) -> Result<Json<Accepted>, ApiError> {
+    command(&state, Command::SetAttractor(req.attractor_m)).await?;
+    Ok(Json(Accepted { ok: true }))
+}
+
+/// Enables or disables keyboard control (the paper's keyboard baseline).
+#[utoipa::path(put, path = "/api/keyboard", tag = "control", request_body = KeyboardRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = Accepted), (status = 401, body = ErrorBody)))]
+pub(super) async fn put_keyboard(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<KeyboardRequest>,
+) -> Result<Json<Accepted>, ApiError> {
+    command(&state, Command::SetKeyboard(req.enabled)).await?;
+    Ok(Json(Accepted { ok: true }))
+}
+
+/// One key press of keyboard control.
+#[utoipa::path(post, path = "/api/key", tag = "control", request_body = KeyRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = Accepted), (status = 401, body = ErrorBody),
+        (status = 409, body = ErrorBody)))]
+pub(super) async fn post_key(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<KeyRequest>,
+) -> Result<Json<Accepted>, ApiError> {
+    let key = match req.key {
+        KeyName::Positive => KeyInput::Positive,
+        KeyName::Negative => KeyInput::Negative,
+        KeyName::SwitchAxis => KeyInput::SwitchAxis,
+    };
+    command(&state, Command::Key(key)).await?;
+    Ok(Json(Accepted { ok: true }))
+}
+
+/// Emergency stop: no more actuation, motors made safe.
+#[utoipa::path(post, path = "/api/estop", tag = "safety", security(("operator" = [])),
+    responses((status = 200, body = Accepted), (status = 401, body = ErrorBody)))]
+pub(super) async fn estop(_: Operator, State(state): State<AppState>) -> Result<Json<Accepted>, ApiError> {
+    command(&state, Command::EStop).await?;
+    Ok(Json(Accepted { ok: true }))
+}
+
+/// Leaves the e-stopped or faulted state (the attractor restarts at the end effector).
+#[utoipa::path(post, path = "/api/resume", tag = "safety", security(("operator" = [])),
+    responses((status = 200, body = Accepted), (status = 401, body = ErrorBody),
+        (status = 409, body = ErrorBody)))]
+pub(super) async fn resume(_: Operator, State(state): State<AppState>) -> Result<Json<Accepted>, ApiError> {
+    command(&state, Command::Resume).await?;
+    Ok(Json(Accepted { ok: true }))
+}

@@ -1,0 +1,42 @@
+//! The OpenAPI document, generated from the handlers and wire types (so it cannot drift from
+//! the code), served at `/api/openapi.json`.
+
+use axum::Json;
+use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::{Modify, OpenApi};
+
+use super::api;
+use super::error::ErrorBody;
+use crate::wire;
+
+/// The REST API.
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "softbci console API", description = "State, control settings, safety and sessions of the softbci console. Mutating endpoints need `Authorization: Bearer <operator token>`."),
+    paths(
+        api::health, api::state, api::scene, api::get_impedance, api::put_impedance,
+        api::get_planner, api::put_planner, api::put_setpoint, api::put_attractor,
+        api::put_keyboard, api::post_key, api::estop, api::resume,
+    ),
+    components(schemas(ErrorBody, wire::Accepted, wire::StateFrame, wire::Scene,
+        wire::ImpedanceRequest, wire::ImpedanceMsg, wire::PlannerRequest, wire::PlannerMsg,
+        wire::SetpointRequest, wire::AttractorRequest, wire::KeyboardRequest, wire::KeyRequest)),
+    modifiers(&Security),
+)]
+pub struct ApiDoc;
+
+struct Security;
+
+impl Modify for Security {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "operator",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+    }
+}
+
+pub(super) async fn openapi_json() -> Json<utoipa::openapi::OpenApi> {
+    Json(ApiDoc::openapi())
+}
