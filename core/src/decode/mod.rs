@@ -34,5 +34,6 @@ pub use model::{
 pub use stream::{DecodeError, DecodedWindow, StreamingDecoder};
 pub use train::{
     ClassifierReport, Cue, CueLabel, CvConfig, DecoderConfig, EpochConfig, ErdsCurve, IcaConfig,
-    IcaRemoval, IcaReport, RecordingSummary, TrainError, TrainingRecording, TrainingReport, train,
+    IcaRemoval, IcaReport, RecordingSummary, TrainError, TrainingRecording, TrainingReport,
+    TrialFeatures, train, trial_features,
 };

@@ -563,6 +563,7 @@ pub struct TrainingReport {
 /// A trial found in a recording.
 struct Trial {
     label: CueLabel,
+    t_cue_secs: f64,
     /// Exclusive end sample (front-end output index) of each window.
     window_ends: Vec<usize>,
     /// First sample of the ERD/ERS trace (output index), if the trace fits.
@@ -655,51 +656,12 @@ pub fn train(
     let cleaning = ica_model.as_ref().map(IcaModel::cleaning_matrix);
 
     // 2. Feature windows per trial.
-    let probe = FeatureExtractor::new(fe_cfg, None).map_err(TrainError::FrontEnd)?;
-    let shift = probe.epoch_shift_samples();
-    let win = probe.window_samples();
-    let hop = probe.hop_samples();
-    let n_win = config.windows_per_trial();
     let erds_len = span_samples(&config.erds, fs);
+    let n_win = config.windows_per_trial();
     let mut summaries = Vec::new();
     let mut extracted = Vec::new();
     for r in recordings {
-        let mut trials = Vec::new();
-        let mut skipped = Vec::new();
-        for cue in &r.cues {
-            let c = (cue.t_secs - r.t0_secs) * fs;
-            let first = (c + config.epoch.start_secs * fs - 1e-9).ceil();
-            let last_end = first + (win + (n_win - 1) * hop + shift) as f64;
-            if first < 0.0 {
-                skipped.push(format!(
-                    "{} cue at {:.3} s: epoch starts before the recording",
-                    cue.label.name(),
-                    cue.t_secs
-                ));
-                continue;
-            }
-            if last_end > r.samples.len() as f64 {
-                skipped.push(format!(
-                    "{} cue at {:.3} s: epoch ends after the recording",
-                    cue.label.name(),
-                    cue.t_secs
-                ));
-                continue;
-            }
-            let first = first as usize;
-            let window_ends = (0..n_win).map(|j| first + win + j * hop + shift).collect();
-            let es = (c + config.erds.span_start_secs * fs).round() + shift as f64;
-            let erds_start = if es >= 0.0 && es + erds_len as f64 <= r.samples.len() as f64 {
-                Some(es as usize)
-            } else {
-                None
-            };
-            trials.push(Trial {
-                label: cue.label,
-                window_ends,
-                erds_start,
-            });
-        }
+        let (trials, skipped) = plan_trials(r, config)?;
         summaries.push(RecordingSummary {
             name: r.name.clone(),
             n_samples: r.samples.len(),
@@ -841,6 +803,98 @@ pub fn train(
         warnings,
     };
     Ok((model, report))
+}
+
+/// Feature windows of one trial, as the trainer sees them.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct TrialFeatures {
+    /// Cue class.
+    pub label: CueLabel,
+    /// Cue time, s (recording clock).
+    pub t_cue_secs: f64,
+    /// Exclusive end sample of each window in the recording (front-end output index).
+    pub window_ends: Vec<usize>,
+    /// One feature vector per window.
+    pub windows: Vec<Vec<f64>>,
+}
+
+/// The feature windows of every usable cue of `recording` with the front end of `config` and an
+/// optional ICA cleaning matrix — what [`train`] fits on (for plots and checks).
+///
+/// # Errors
+/// [`TrainError`] for an invalid configuration.
+pub fn trial_features(
+    recording: &TrainingRecording,
+    config: &DecoderConfig,
+    cleaning: Option<nalgebra::Matrix3<f64>>,
+) -> Result<Vec<TrialFeatures>, TrainError> {
+    config.validate()?;
+    let (trials, _) = plan_trials(recording, config)?;
+    let ex = extract(recording, &trials, &config.front_end, cleaning, 0)?;
+    Ok(trials
+        .iter()
+        .zip(ex.features)
+        .map(|(t, windows)| TrialFeatures {
+            label: t.label,
+            t_cue_secs: t.t_cue_secs,
+            window_ends: t.window_ends.clone(),
+            windows,
+        })
+        .collect())
+}
+
+/// Epoch windows (and ERD/ERS trace starts) of every usable cue, plus the skipped cues.
+fn plan_trials(
+    r: &TrainingRecording,
+    config: &DecoderConfig,
+) -> Result<(Vec<Trial>, Vec<String>), TrainError> {
+    let fe_cfg = &config.front_end;
+    let fs = fe_cfg.fs_hz;
+    let probe = FeatureExtractor::new(fe_cfg, None).map_err(TrainError::FrontEnd)?;
+    let shift = probe.epoch_shift_samples();
+    let win = probe.window_samples();
+    let hop = probe.hop_samples();
+    let n_win = config.windows_per_trial();
+    let erds_len = span_samples(&config.erds, fs);
+    let mut trials = Vec::new();
+    let mut skipped = Vec::new();
+    for cue in &r.cues {
+        let c = (cue.t_secs - r.t0_secs) * fs;
+        let first = (c + config.epoch.start_secs * fs - 1e-9).ceil();
+        let last_end = first + (win + (n_win - 1) * hop + shift) as f64;
+        if first < 0.0 {
+            skipped.push(format!(
+                "{} cue at {:.3} s: epoch starts before the recording",
+                cue.label.name(),
+                cue.t_secs
+            ));
+            continue;
+        }
+        if last_end > r.samples.len() as f64 {
+            skipped.push(format!(
+                "{} cue at {:.3} s: epoch ends after the recording",
+                cue.label.name(),
+                cue.t_secs
+            ));
+            continue;
+        }
+        let first = first as usize;
+        let window_ends = (0..n_win).map(|j| first + win + j * hop + shift).collect();
+        let es = (c + config.erds.span_start_secs * fs).round() + shift as f64;
+        let erds_start = if es >= 0.0 && es + erds_len as f64 <= r.samples.len() as f64 {
+            Some(es as usize)
+        } else {
+            None
+        };
+        trials.push(Trial {
+            label: cue.label,
+            t_cue_secs: cue.t_secs,
+            window_ends,
+            erds_start,
+        });
+    }
+    Ok((trials, skipped))
 }
 
 /// Runs the front end over a recording and collects the requested windows and traces.
