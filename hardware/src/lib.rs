@@ -6,6 +6,7 @@
 //! crate knows nothing of HTTP, JSON wire types or async runtimes.
 
 pub mod dynamixel;
+pub mod mocap;
 pub mod motor;
 pub mod openvibe;
 pub mod sink;
