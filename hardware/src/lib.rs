@@ -6,6 +6,8 @@
 //! crate knows nothing of HTTP, JSON wire types or async runtimes.
 
 pub mod dynamixel;
+#[cfg(feature = "lsl")]
+pub mod lsl;
 pub mod mocap;
 pub mod motor;
 pub mod openvibe;

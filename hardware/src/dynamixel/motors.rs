@@ -120,7 +120,9 @@ impl DynamixelConfig {
                 self.ids
             ));
         }
-        if !self.bus_watchdog_ms.is_multiple_of(ct::BUS_WATCHDOG_UNIT_MS)
+        if !self
+            .bus_watchdog_ms
+            .is_multiple_of(ct::BUS_WATCHDOG_UNIT_MS)
             || self.bus_watchdog_ms > 127 * ct::BUS_WATCHDOG_UNIT_MS
         {
             return Err(format!(
