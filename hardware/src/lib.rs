@@ -6,6 +6,7 @@
 //! crate knows nothing of HTTP, JSON wire types or async runtimes.
 
 pub mod dynamixel;
+pub mod edf;
 #[cfg(feature = "lsl")]
 pub mod lsl;
 pub mod mocap;
