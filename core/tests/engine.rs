@@ -6,7 +6,7 @@
 use std::hash::{Hash, Hasher};
 
 use softbci_core::bmi::{ImageryClass, LabelPair};
-use softbci_core::decode::{self, Cue, CueLabel, DecoderConfig, TrainingRecording};
+use softbci_core::decode::{self, DecoderConfig};
 use softbci_core::engine::{
     Command, Engine, EngineConfig, EngineError, Event, MarkerKind, Mode, Output, PoseLossPolicy,
     Protocol,
@@ -15,7 +15,7 @@ use softbci_core::experiment::graz::{CueClass, GrazConfig, GrazEvent, GrazKind};
 use softbci_core::experiment::setpoint::{SetpointStep, paper_sequence};
 use softbci_core::model::Pose;
 use softbci_core::sim::participant::{ConfusionModel, LabelParticipantConfig};
-use softbci_core::sim::world::{ParticipantLevel, SimWorld, WorldConfig};
+use softbci_core::sim::world::{ParticipantLevel, SimWorld, WorldConfig, simulated_calibration};
 
 const DT: f64 = 0.02;
 
@@ -478,53 +478,19 @@ fn the_signal_level_participant_trained_decoder_drives_the_attractor() {
     let mut e = Engine::new(EngineConfig::default()).unwrap();
     let mut w = world(ParticipantLevel::Signal, 21);
     let mut recordings = Vec::new();
-    let mut k = 0usize;
+    let mut t = 0.0;
     for (graz, trials, seed) in [(GrazKind::Imagery, 20, 1u64), (GrazKind::Jaw, 10, 2)] {
-        let mut out = Vec::new();
         let config = GrazConfig {
             trials_per_class: trials,
             ..GrazConfig::default()
         };
-        let t0 = k as f64 * DT;
-        e.handle(
-            t0,
-            Event::Command(Command::Start(Protocol::Calibration { graz, config, seed })),
-            &mut out,
-        )
-        .unwrap();
-        let mut eeg = Vec::new();
-        while e.protocol_running() {
-            w.step(&mut e, k as f64 * DT, &mut out, Some(&mut eeg))
-                .unwrap();
-            k += 1;
-        }
-        let cues: Vec<Cue> = out
-            .iter()
-            .filter_map(|o| match o {
-                Output::Marker(m) => match m.kind {
-                    MarkerKind::Graz {
-                        event: GrazEvent::Cue { class, .. },
-                    } => Some(Cue {
-                        t_secs: m.t_secs,
-                        label: match class {
-                            CueClass::Rest => CueLabel::Rest,
-                            CueClass::Imagery => CueLabel::Imagery,
-                            CueClass::Relax => CueLabel::NoClench,
-                            CueClass::Clench => CueLabel::Clench,
-                        },
-                    }),
-                    _ => None,
-                },
-                _ => None,
-            })
-            .collect();
-        recordings.push(TrainingRecording {
-            name: format!("{graz:?}"),
-            t0_secs: eeg[0].0,
-            samples: eeg.iter().map(|(_, f)| *f).collect(),
-            cues,
-        });
+        let (rec, t_end) =
+            simulated_calibration(&mut e, &mut w, t, DT, graz, config, seed).unwrap();
+        assert_eq!(rec.cues.len(), 2 * trials);
+        recordings.push(rec);
+        t = t_end;
     }
+    let k = (t / DT).round() as usize + 1;
     let (model, report) = decode::train(&recordings, &DecoderConfig::paper()).unwrap();
     let imagery = report.imagery.as_ref().unwrap();
     let jaw = report.jaw.as_ref().unwrap();

@@ -1,10 +1,19 @@
-//! Configuration: `config/default.toml` (compiled in) layered with an optional user file, then
-//! validated into typed [`Settings`]. Command-line flags override the result in `main`.
+//! Configuration: `config/default.toml` (compiled in) layered with an optional user file, parsed
+//! once with unknown keys rejected, then validated into typed [`Settings`]. Command-line flags
+//! override the result in `main`.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+use softbci_core::bmi::{JawSwitchConfig, PlannerConfig};
+use softbci_core::control::{ControllerConfig, ImpedanceGains, LawVariant, LmSettings, LmVariant};
+use softbci_core::engine::{EngineConfig, PoseLossPolicy, Protocol};
+use softbci_core::sim::participant::{ConfusionModel, LabelParticipantConfig, SignalConfig};
+use softbci_core::sim::plant::{Integrator, PlantConfig};
+use softbci_core::sim::world::{ParticipantLevel, WorldConfig};
+
+use crate::wire::ViewSettings;
 
 /// The defaults, exactly as shipped in `config/default.toml`.
 pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");
@@ -45,9 +54,23 @@ pub enum ConfigError {
 pub struct Config {
     /// `[server]`.
     pub server: ServerConfig,
+    /// `[sources]`.
+    pub sources: SourcesConfig,
+    /// `[control]`.
+    pub control: ControlConfig,
+    /// `[planner]`.
+    pub planner: PlannerToml,
+    /// `[sim]`.
+    pub sim: SimConfig,
+    /// `[participant]`.
+    pub participant: ParticipantToml,
+    /// `[session]`.
+    pub session: SessionConfig,
+    /// `[view]`.
+    pub view: ViewSettings,
 }
 
-/// `[server]` section.
+/// `[server]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ServerConfig {
@@ -57,6 +80,104 @@ pub struct ServerConfig {
     pub recordings: PathBuf,
     /// Operator token (empty: environment or generated).
     pub token: String,
+    /// Snapshot rate, Hz.
+    pub snapshot_hz: f64,
+}
+
+/// `[sources]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourcesConfig {
+    /// `sim` or `dynamixel`.
+    pub robot: String,
+    /// `sim` or `natnet`.
+    pub pose: String,
+    /// `label`, `signal` or `none`.
+    pub participant: String,
+}
+
+/// `[control]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Hz.
+    pub rate_hz: f64,
+    /// N/m.
+    pub kp_n_per_m: f64,
+    /// N·s/m.
+    pub kd_ns_per_m: f64,
+    /// `reference_3x3` or `paper_2x3`.
+    pub law: String,
+    /// `reference` or `bounded`.
+    pub lm: String,
+    /// `hold` or `make_safe`.
+    pub on_pose_loss: String,
+    /// s.
+    pub pose_timeout_secs: f64,
+}
+
+/// `[planner]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerToml {
+    /// mm.
+    pub step_mm: f64,
+    /// m.
+    pub start_m: [f64; 2],
+    /// Clamp.
+    pub clamp_to_workspace: bool,
+    /// Dead band.
+    pub dead_band: f64,
+    /// Labels.
+    pub jaw_window_labels: usize,
+    /// Fraction.
+    pub jaw_ratio: f64,
+    /// Labels.
+    pub jaw_refractory_labels: usize,
+    /// s.
+    pub label_timeout_secs: f64,
+    /// s.
+    pub eeg_timeout_secs: f64,
+    /// s.
+    pub label_max_age_secs: f64,
+}
+
+/// `[sim]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Factor on the nominal damping.
+    pub damping_multiplier: f64,
+    /// Integrator name.
+    pub integrator: String,
+    /// s.
+    pub internal_dt_secs: f64,
+}
+
+/// `[participant]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticipantToml {
+    /// Seed.
+    pub seed: u64,
+    /// Fraction.
+    pub imagery_accuracy: f64,
+    /// Fraction.
+    pub jaw_accuracy: f64,
+    /// Lag-1 correlation of imagery errors.
+    pub imagery_error_correlation: f64,
+    /// Lag-1 correlation of jaw errors.
+    pub jaw_error_correlation: f64,
+    /// s.
+    pub reaction_secs: f64,
+}
+
+/// `[session]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionConfig {
+    /// `none` or `free_control`.
+    pub autostart: String,
 }
 
 /// Validated settings the rest of the server sees.
@@ -68,6 +189,16 @@ pub struct Settings {
     pub recordings: PathBuf,
     /// Operator token from the file, if set.
     pub token: Option<String>,
+    /// Snapshot rate, Hz.
+    pub snapshot_hz: f64,
+    /// The Engine.
+    pub engine: EngineConfig,
+    /// The simulated world.
+    pub world: WorldConfig,
+    /// Protocol at start.
+    pub autostart: Option<Protocol>,
+    /// Projection view.
+    pub view: ViewSettings,
 }
 
 fn merge(base: &mut toml::Value, overlay: toml::Value) {
@@ -95,8 +226,31 @@ fn parse_value(text: &str, origin: &str) -> Result<toml::Value, ConfigError> {
         })
 }
 
+fn invalid(key: &'static str, message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        key,
+        message: message.into(),
+    }
+}
+
+fn positive(key: &'static str, v: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(key, format!("must be positive and finite, got {v}")))
+    }
+}
+
+fn fraction(key: &'static str, v: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() && (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(invalid(key, format!("must be in [0, 1], got {v}")))
+    }
+}
+
 impl Config {
-    /// Parses the defaults layered with `overlay_toml` (the text of a user file).
+    /// Parses the defaults layered with `overlay_toml` (text and name of a user file).
     ///
     /// # Errors
     /// [`ConfigError::Parse`] for malformed TOML or unknown keys.
@@ -137,19 +291,184 @@ impl Config {
     /// # Errors
     /// [`ConfigError::Invalid`] naming the first bad key.
     pub fn validate(&self) -> Result<Settings, ConfigError> {
-        let bind = self
-            .server
-            .bind
-            .parse::<SocketAddr>()
-            .map_err(|e| ConfigError::Invalid {
-                key: "server.bind",
-                message: format!("`{}` is not an address:port ({e})", self.server.bind),
-            })?;
+        let bind = self.server.bind.parse::<SocketAddr>().map_err(|e| {
+            invalid(
+                "server.bind",
+                format!("`{}` is not an address:port ({e})", self.server.bind),
+            )
+        })?;
         let token = Some(self.server.token.trim().to_owned()).filter(|t| !t.is_empty());
+        let snapshot_hz = positive("server.snapshot_hz", self.server.snapshot_hz)?;
+
+        match self.sources.robot.as_str() {
+            "sim" => {}
+            other => {
+                return Err(invalid(
+                    "sources.robot",
+                    format!("`{other}` is not available in this build (use \"sim\")"),
+                ));
+            }
+        }
+        match self.sources.pose.as_str() {
+            "sim" => {}
+            other => {
+                return Err(invalid(
+                    "sources.pose",
+                    format!("`{other}` is not available in this build (use \"sim\")"),
+                ));
+            }
+        }
+        let level = match self.sources.participant.as_str() {
+            "label" => ParticipantLevel::Label,
+            "signal" => ParticipantLevel::Signal,
+            "none" => ParticipantLevel::None,
+            other => {
+                return Err(invalid(
+                    "sources.participant",
+                    format!("`{other}`: use \"label\", \"signal\" or \"none\""),
+                ));
+            }
+        };
+
+        let c = &self.control;
+        let rate_hz = positive("control.rate_hz", c.rate_hz)?;
+        if rate_hz > 1000.0 {
+            return Err(invalid("control.rate_hz", "at most 1000 Hz"));
+        }
+        let gains = ImpedanceGains::isotropic(c.kp_n_per_m, c.kd_ns_per_m)
+            .map_err(|e| invalid("control.kp_n_per_m", e.to_string()))?;
+        let law = match c.law.as_str() {
+            "reference_3x3" => LawVariant::Reference3x3,
+            "paper_2x3" => LawVariant::Paper2x3,
+            other => {
+                return Err(invalid(
+                    "control.law",
+                    format!("`{other}`: use \"reference_3x3\" or \"paper_2x3\""),
+                ));
+            }
+        };
+        let (lm, lm_settings) = match c.lm.as_str() {
+            "reference" => (LmVariant::Reference, LmSettings::REFERENCE),
+            "bounded" => (LmVariant::Bounded, LmSettings::TIGHT),
+            other => {
+                return Err(invalid(
+                    "control.lm",
+                    format!("`{other}`: use \"reference\" or \"bounded\""),
+                ));
+            }
+        };
+        let on_pose_loss = match c.on_pose_loss.as_str() {
+            "hold" => PoseLossPolicy::Hold,
+            "make_safe" => PoseLossPolicy::MakeSafe,
+            other => {
+                return Err(invalid(
+                    "control.on_pose_loss",
+                    format!("`{other}`: use \"hold\" or \"make_safe\""),
+                ));
+            }
+        };
+
+        let p = &self.planner;
+        let planner = PlannerConfig {
+            step_m: p.step_mm * 1e-3,
+            start_m: p.start_m,
+            clamp_to_workspace: p.clamp_to_workspace,
+            dead_band: p.dead_band,
+            jaw: JawSwitchConfig {
+                window_labels: p.jaw_window_labels,
+                ratio: p.jaw_ratio,
+                refractory_labels: p.jaw_refractory_labels,
+            },
+        };
+        planner
+            .validate()
+            .map_err(|e| invalid("planner", e.to_string()))?;
+
+        let integrator = Integrator::from_name(&self.sim.integrator).ok_or_else(|| {
+            invalid(
+                "sim.integrator",
+                format!(
+                    "`{}`: use \"rosenbrock\", \"dopri5\", \"tsit5\" or \"euler\"",
+                    self.sim.integrator
+                ),
+            )
+        })?;
+        let plant = PlantConfig {
+            damping_multiplier: positive("sim.damping_multiplier", self.sim.damping_multiplier)?,
+            integrator,
+            internal_dt_secs: positive("sim.internal_dt_secs", self.sim.internal_dt_secs)?,
+            ..PlantConfig::FAST
+        };
+
+        let pt = &self.participant;
+        let mut label = LabelParticipantConfig {
+            imagery: ConfusionModel {
+                accuracy: fraction("participant.imagery_accuracy", pt.imagery_accuracy)?,
+                error_correlation: fraction(
+                    "participant.imagery_error_correlation",
+                    pt.imagery_error_correlation,
+                )?,
+            },
+            jaw: ConfusionModel {
+                accuracy: fraction("participant.jaw_accuracy", pt.jaw_accuracy)?,
+                error_correlation: fraction(
+                    "participant.jaw_error_correlation",
+                    pt.jaw_error_correlation,
+                )?,
+            },
+            ..LabelParticipantConfig::default()
+        };
+        label.policy.reaction_secs = pt.reaction_secs.max(0.0);
+        let mut signal = SignalConfig::default();
+        signal.policy.reaction_secs = label.policy.reaction_secs;
+
+        let engine = EngineConfig {
+            control_rate_hz: rate_hz,
+            controller: ControllerConfig {
+                law,
+                lm,
+                lm_settings,
+                ..ControllerConfig::REFERENCE
+            },
+            gains,
+            planner,
+            label_timeout_secs: positive("planner.label_timeout_secs", p.label_timeout_secs)?,
+            eeg_timeout_secs: positive("planner.eeg_timeout_secs", p.eeg_timeout_secs)?,
+            pose_timeout_secs: positive("control.pose_timeout_secs", c.pose_timeout_secs)?,
+            label_max_age_secs: positive("planner.label_max_age_secs", p.label_max_age_secs)?,
+            on_pose_loss,
+            ..EngineConfig::default()
+        };
+        let world = WorldConfig {
+            plant,
+            level,
+            label,
+            signal,
+            seed: pt.seed,
+            ..WorldConfig::default()
+        };
+        let autostart = match self.session.autostart.as_str() {
+            "none" => None,
+            "free_control" => Some(Protocol::FreeControl),
+            other => {
+                return Err(invalid(
+                    "session.autostart",
+                    format!("`{other}`: use \"none\" or \"free_control\""),
+                ));
+            }
+        };
+        if !(self.view.half_extent_m.is_finite() && self.view.half_extent_m > 0.0) {
+            return Err(invalid("view.half_extent_m", "must be positive"));
+        }
         Ok(Settings {
             bind,
             recordings: self.server.recordings.clone(),
             token,
+            snapshot_hz,
+            engine,
+            world,
+            autostart,
+            view: self.view.clone(),
         })
     }
 }
@@ -163,14 +482,22 @@ mod tests {
         let settings = Config::from_layers(None).unwrap().validate().unwrap();
         assert_eq!(settings.bind.to_string(), "127.0.0.1:8080");
         assert_eq!(settings.token, None);
+        assert_eq!(settings.engine.control_rate_hz, 50.0);
+        assert_eq!(settings.engine.gains, ImpedanceGains::paper_bci());
+        assert!((settings.engine.planner.step_m - 2e-4).abs() < 1e-18);
+        assert_eq!(settings.world.level, ParticipantLevel::Signal);
     }
 
     #[test]
     fn an_overlay_changes_only_the_keys_it_names() {
-        let cfg = Config::from_layers(Some(("[server]\nbind = \"127.0.0.1:9000\"\n", "user.toml")))
-            .unwrap();
+        let cfg = Config::from_layers(Some((
+            "[server]\nbind = \"127.0.0.1:9000\"\n[control]\nrate_hz = 200.0\n",
+            "user.toml",
+        )))
+        .unwrap();
         assert_eq!(cfg.server.bind, "127.0.0.1:9000");
         assert_eq!(cfg.server.recordings, PathBuf::from("recordings"));
+        assert_eq!(cfg.validate().unwrap().engine.control_rate_hz, 200.0);
     }
 
     #[test]
@@ -181,9 +508,19 @@ mod tests {
     }
 
     #[test]
-    fn a_bad_address_names_the_key() {
-        let cfg = Config::from_layers(Some(("[server]\nbind = \"nowhere\"\n", "u.toml"))).unwrap();
-        let msg = cfg.validate().unwrap_err().to_string();
-        assert!(msg.contains("server.bind"), "{msg}");
+    fn bad_values_name_their_key() {
+        for (toml, key) in [
+            ("[server]\nbind = \"nowhere\"\n", "server.bind"),
+            ("[control]\nkp_n_per_m = -1.0\n", "control.kp_n_per_m"),
+            ("[control]\nlaw = \"pid\"\n", "control.law"),
+            ("[planner]\ndead_band = 0.7\n", "planner"),
+            ("[sources]\nparticipant = \"robot\"\n", "sources.participant"),
+            ("[participant]\nimagery_accuracy = 1.5\n", "participant.imagery_accuracy"),
+            ("[sim]\nintegrator = \"rk4\"\n", "sim.integrator"),
+        ] {
+            let cfg = Config::from_layers(Some((toml, "u.toml"))).unwrap();
+            let msg = cfg.validate().unwrap_err().to_string();
+            assert!(msg.contains(key), "{toml}: {msg}");
+        }
     }
 }

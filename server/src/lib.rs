@@ -8,4 +8,7 @@
 pub mod config;
 pub mod evaluate;
 pub mod http;
+pub mod live;
+pub mod startup;
+pub mod token;
 pub mod wire;

@@ -50,6 +50,8 @@ pub struct LiveConfig {
     pub autostart: Option<Protocol>,
     /// View settings sent with the scene.
     pub view: wire::ViewSettings,
+    /// A decoder to load at start.
+    pub decoder: Option<softbci_core::decode::TrainedDecoder>,
 }
 
 /// Handles to a running control loop.
@@ -158,6 +160,11 @@ pub fn spawn(
     let world = SimWorld::new(config.world.clone())?;
     let origin = Instant::now();
     let mut boot = Vec::new();
+    if let Some(d) = config.decoder.clone() {
+        engine
+            .handle(0.0, Event::Command(Command::LoadDecoder(Box::new(d))), &mut boot)
+            .map_err(LiveError::Autostart)?;
+    }
     if let Some(p) = config.autostart.clone() {
         engine
             .handle(0.0, Event::Command(Command::Start(p)), &mut boot)

@@ -33,9 +33,15 @@ struct ServeArgs {
     /// Listen address (overrides `server.bind`).
     #[arg(long, value_name = "ADDR")]
     bind: Option<SocketAddr>,
+    /// Allow a listen address other than loopback (the operator token then crosses the network).
+    #[arg(long)]
+    allow_remote: bool,
     /// Recordings folder (overrides `server.recordings`).
     #[arg(long, value_name = "DIR")]
     recordings: Option<PathBuf>,
+    /// Simulated participant: `label`, `signal` or `none` (overrides `sources.participant`).
+    #[arg(long, value_name = "LEVEL")]
+    participant: Option<String>,
 }
 
 #[tokio::main]
@@ -50,7 +56,10 @@ async fn main() -> anyhow::Result<()> {
 }
 
 async fn serve(args: ServeArgs) -> anyhow::Result<()> {
-    let config = Config::load(args.config.as_deref())?;
+    let mut config = Config::load(args.config.as_deref())?;
+    if let Some(p) = args.participant {
+        config.sources.participant = p;
+    }
     let mut settings = config.validate()?;
     if let Some(bind) = args.bind {
         settings.bind = bind;
@@ -58,17 +67,46 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     if let Some(dir) = args.recordings {
         settings.recordings = dir;
     }
+    if !settings.bind.ip().is_loopback() {
+        if !args.allow_remote {
+            anyhow::bail!(
+                "refusing to listen on {} (not loopback): pass --allow-remote to expose the console beyond this machine",
+                settings.bind
+            );
+        }
+        tracing::warn!(
+            bind = %settings.bind,
+            "listening beyond loopback: anyone who can reach this address can watch the session, \
+             and the operator token travels unencrypted"
+        );
+    }
+    let (token, generated) = softbci_server::token::resolve(settings.token.clone())?;
     let shutdown = CancellationToken::new();
     tokio::spawn(cancel_on_signal(shutdown.clone()));
 
+    let (live, loop_thread) =
+        softbci_server::startup::start(&settings, shutdown.clone()).context("starting the pipeline")?;
     let listener = tokio::net::TcpListener::bind(settings.bind)
         .await
         .with_context(|| format!("binding {}", settings.bind))?;
     let addr = listener.local_addr()?;
-    tracing::info!("softbci console at http://{addr}/ (projection: http://{addr}/projection)");
-    softbci_server::http::serve(listener, shutdown.clone())
-        .await
-        .context("serving HTTP")?;
+    // Printed once on the console, never logged.
+    if generated {
+        println!("operator token (generated; set SOFTBCI_TOKEN to choose one): {token}");
+    }
+    println!("softbci console:  http://{addr}/");
+    println!("  projection:     http://{addr}/projection");
+    println!("  dashboard:      http://{addr}/dashboard");
+    let state = softbci_server::http::AppState {
+        token: token.into(),
+        live,
+    };
+    let served = softbci_server::http::serve(listener, state, shutdown.clone()).await;
+    shutdown.cancel();
+    tokio::task::spawn_blocking(move || loop_thread.join())
+        .await?
+        .map_err(|_| anyhow::anyhow!("the control loop panicked"))?;
+    served.context("serving HTTP")?;
     tracing::info!("stopped");
     Ok(())
 }

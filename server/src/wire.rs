@@ -277,7 +277,7 @@ impl From<&PlannerConfig> for PlannerMsg {
 }
 
 /// Signal quality of one derivation.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct QualityMsg {
     /// RMS above 1 Hz, µV.
     pub rms_uv: f64,

@@ -1,34 +1,27 @@
-//! The console binds a loopback port and serves its pages.
+//! The console binds a loopback port and serves its pages and API over a real socket.
 
-use tokio::net::TcpListener;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
-#[tokio::test]
-async fn the_console_serves_its_index_over_a_real_socket() {
-    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let shutdown = tokio_util::sync::CancellationToken::new();
-    let server = tokio::spawn({
-        let shutdown = shutdown.clone();
-        async move {
-            axum_serve(listener, shutdown).await;
-        }
-    });
+async fn get(addr: std::net::SocketAddr, path: &str) -> String {
     let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    stream
-        .write_all(b"GET /api/health HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
-        .await
-        .unwrap();
+    let req = format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    stream.write_all(req.as_bytes()).await.unwrap();
     let mut response = String::new();
     stream.read_to_string(&mut response).await.unwrap();
-    assert!(response.starts_with("HTTP/1.1 200"), "{response}");
-    assert!(response.contains("\"status\":\"ok\""), "{response}");
-    shutdown.cancel();
-    server.await.unwrap();
+    response
 }
 
-async fn axum_serve(listener: TcpListener, shutdown: tokio_util::sync::CancellationToken) {
-    softbci_server::http::serve(listener, shutdown)
-        .await
-        .unwrap();
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_console_serves_pages_and_api_over_a_real_socket() {
+    let rig = softbci_e2e::Console::start_label_level().await;
+    let health = get(rig.addr, "/api/health").await;
+    assert!(health.starts_with("HTTP/1.1 200"), "{health}");
+    assert!(health.contains("\"status\":\"ok\""), "{health}");
+    let index = get(rig.addr, "/").await;
+    assert!(index.starts_with("HTTP/1.1 200") && index.contains("text/html"), "{index}");
+    let projection = get(rig.addr, "/projection").await;
+    assert!(projection.contains("<canvas"), "{projection}");
+    let missing = get(rig.addr, "/no/such/page").await;
+    assert!(missing.starts_with("HTTP/1.1 404") && missing.contains("\"error\""), "{missing}");
+    rig.stop().await;
 }

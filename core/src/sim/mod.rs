@@ -12,6 +12,7 @@ pub mod participant;
 pub mod plant;
 pub mod steady;
 pub mod workspace;
+pub mod world;
 
 use crate::model::ModelError;
 
