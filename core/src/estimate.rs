@@ -155,7 +155,7 @@ impl<const D: usize> SavGolDerivative<D> {
     }
 
     /// Adds a sample and returns the derivative at it (units of `value` per second), or `None`
-    /// while fewer than `window` samples have been seen.
+    /// while fewer than `window` samples have been seen (or if the derivative overflows).
     ///
     /// # Errors
     /// [`EstimateError::NonFinite`] or [`EstimateError::NonIncreasingTime`]; the sample is then
@@ -199,7 +199,12 @@ impl<const D: usize> SavGolDerivative<D> {
         for (k, w) in self.coeffs.iter().enumerate() {
             slope += self.values[(self.head + k) % n] * *w;
         }
-        Ok(Some(slope / mean_dt_secs))
+        let derivative = slope / mean_dt_secs;
+        // Extreme inputs (spacing near zero, values near f64::MAX) can overflow: no NaN out.
+        Ok(derivative
+            .iter()
+            .all(|v| v.is_finite())
+            .then_some(derivative))
     }
 }
 

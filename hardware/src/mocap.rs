@@ -291,6 +291,9 @@ impl MocapProcessor {
         } else {
             t.timestamp
         };
+        if !t_secs.is_finite() {
+            return self.invalid(HoldReason::BadPose, now, out);
+        }
         let velocity = match self.velocity.push(t_secs, &pose) {
             Ok(v) => v,
             // A repeated or reordered frame: keep the pose, restart the derivative.
