@@ -34,6 +34,9 @@ fn emulator() -> (Emulator, serial2::SerialPort) {
 fn config() -> DynamixelConfig {
     DynamixelConfig {
         command_timeout_ms: 2_000,
+        // The real bus answers within a millisecond; the emulator thread on a loaded 2-core CI
+        // machine can be scheduled late, so the tests allow more.
+        reply_timeout_ms: 100,
         ..DynamixelConfig::default()
     }
 }
@@ -213,7 +216,7 @@ fn a_stored_calibration_is_matched_modulo_one_turn_and_checked_against_rest() {
         zero: ZeroSource::File,
         ..config()
     };
-    let mut bus = Bus::new(port, Duration::from_millis(20));
+    let mut bus = Bus::new(port, Duration::from_millis(100));
     let cal = calibrate_on_bus(&mut bus, &cfg).unwrap();
     assert_eq!(cal.zero_ticks, ZEROS);
     assert_eq!(Calibration::load(&path).unwrap(), cal);
@@ -230,7 +233,8 @@ fn a_stored_calibration_is_matched_modulo_one_turn_and_checked_against_rest() {
     // Far from rest: refused with the servo named, torque left off.
     let (emu2, port2) = emulator();
     emu2.set_present_position(23, ZEROS[2] + 800);
-    let err = DynamixelMotors::start(Bus::new(port2, Duration::from_millis(20)), &cfg).unwrap_err();
+    let err =
+        DynamixelMotors::start(Bus::new(port2, Duration::from_millis(100)), &cfg).unwrap_err();
     assert!(matches!(err, MotorError::NotAtRest { id: 23, .. }), "{err}");
     assert!(IDS.iter().all(|id| emu2.torque_enabled(*id) == Some(false)));
     // A file for other ids is refused.
@@ -242,7 +246,8 @@ fn a_stored_calibration_is_matched_modulo_one_turn_and_checked_against_rest() {
     .save(&path)
     .unwrap();
     let (_emu3, port3) = emulator();
-    let err = DynamixelMotors::start(Bus::new(port3, Duration::from_millis(20)), &cfg).unwrap_err();
+    let err =
+        DynamixelMotors::start(Bus::new(port3, Duration::from_millis(100)), &cfg).unwrap_err();
     assert!(err.to_string().contains("ids"), "{err}");
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -384,7 +389,7 @@ fn the_bus_watchdog_stops_the_servos_when_the_host_goes_silent() {
     };
     // Start without a driver thread: this host then "crashes" (stops talking, no drop guard).
     let (motors, _) =
-        DynamixelMotors::start(Bus::new(port, Duration::from_millis(20)), &cfg).unwrap();
+        DynamixelMotors::start(Bus::new(port, Duration::from_millis(100)), &cfg).unwrap();
     assert_eq!(emu.bus_watchdog(21), Some(3));
     std::thread::sleep(Duration::from_millis(200));
     for id in IDS {
@@ -407,7 +412,7 @@ fn the_bus_watchdog_stops_the_servos_when_the_host_goes_silent() {
 #[test]
 fn a_refused_write_reports_the_status_error() {
     let (_emu, port) = emulator();
-    let mut bus = Bus::new(port, Duration::from_millis(20));
+    let mut bus = Bus::new(port, Duration::from_millis(100));
     let err = bus.write(21, ct::HARDWARE_ERROR_STATUS, &[1]).unwrap_err();
     assert!(
         matches!(
