@@ -64,7 +64,8 @@ pub enum LmStop {
     GradientTolerance,
     /// The iteration limit was reached first.
     MaxIterations,
-    /// The projected step vanished (a constrained stationary point, bounded variant only).
+    /// The predicted decrease fell below the floating-point resolution of the objective: a
+    /// (constrained) stationary point to machine precision (bounded variant only).
     Stationary,
 }
 
@@ -211,36 +212,65 @@ pub fn solve_bounded(
         }
         iterations += 1;
         let jtj = jr.transpose() * jr;
-        // Hold variables at a bound whose descent direction points out of the box.
-        let free =
+        // Hold variables at a bound whose descent direction points out of the box, then also
+        // those the LM step would push through their bound (projected-Newton active set).
+        let mut free =
             [0, 1].map(|i| !((phi[i] <= lo[i] && g[i] > 0.0) || (phi[i] >= hi[i] && g[i] < 0.0)));
-        let mut a = jtj + Mat2::identity() * mu;
-        let mut b = g;
-        for i in 0..2 {
-            if !free[i] {
-                a[(i, 1 - i)] = 0.0;
-                a[(1 - i, i)] = 0.0;
-                a[(i, i)] = 1.0;
-                b[i] = 0.0;
+        let mut h = Vec2::zeros();
+        for _pass in 0..2 {
+            let mut a = jtj + Mat2::identity() * mu;
+            let mut b = g;
+            for i in 0..2 {
+                if !free[i] {
+                    a[(i, 1 - i)] = 0.0;
+                    a[(1 - i, i)] = 0.0;
+                    a[(i, i)] = 1.0;
+                    b[i] = 0.0;
+                }
             }
-        }
-        let h = solve2(&a, &b).unwrap_or_else(Vec2::zeros);
-        let candidate = clip(&(phi - h), lo, hi);
-        let delta = candidate - phi;
-        if delta.norm() <= f64::EPSILON * (1.0 + phi.norm()) {
-            if !free[0] && !free[1] || mu >= FACTOR_MAX {
-                stop = LmStop::Stationary;
+            h = solve2(&a, &b).unwrap_or_else(Vec2::zeros);
+            let mut changed = false;
+            for i in 0..2 {
+                let next = phi[i] - h[i];
+                if free[i]
+                    && ((phi[i] <= lo[i] && next < lo[i]) || (phi[i] >= hi[i] && next > hi[i]))
+                {
+                    free[i] = false;
+                    changed = true;
+                }
+            }
+            if !changed {
                 break;
             }
+        }
+        let candidate = clip(&(phi - h), lo, hi);
+        let delta = candidate - phi;
+        let predicted = -(g.dot(&delta) + 0.5 * delta.dot(&(jtj * delta)));
+        let step_vanished = delta.norm() <= f64::EPSILON * (1.0 + phi.norm());
+        if predicted.is_nan() || step_vanished {
+            stop = LmStop::Stationary;
+            break;
+        }
+        if predicted <= 0.0 {
+            // The projection bent the step out of descent: shorten it (towards the projected
+            // gradient) by raising μ.
             mu = (mu * nu).min(FACTOR_MAX);
             nu = (2.0 * nu).min(FACTOR_MAX);
             continue;
         }
+        // Below this the decrease cannot be verified in floating point: converged to the
+        // resolution of the objective.
+        if predicted <= 8.0 * f64::EPSILON * 0.5 * r.norm_squared() {
+            stop = LmStop::Stationary;
+            break;
+        }
         let r_new = pb.residual(&candidate);
-        let actual = 0.5 * (r.norm_squared() - r_new.norm_squared());
-        let predicted = -(g.dot(&delta) + 0.5 * delta.dot(&(jtj * delta)));
+        // ½(|r|² − |r⁺|²) as a product: no cancellation between two nearly equal squares, so
+        // the ratio test still works when the decrease is below F's rounding (near the optimum
+        // of a non-zero-residual problem).
+        let actual = 0.5 * (r - r_new).dot(&(r + r_new));
         let rho = actual / predicted;
-        if predicted > 0.0 && rho > 0.0 {
+        if rho > 0.0 {
             phi = candidate;
             r = r_new;
             jr = pb.jacobian(&phi);

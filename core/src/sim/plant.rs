@@ -6,10 +6,11 @@
 //!   diffrax solvers at constant step (no step-size control; the last step of an interval is
 //!   shortened to land on its end, and a step that would end within 1e-10 s of it is
 //!   stretched to it, as diffrax does). For conformance with the reference runs.
-//! * [`Integrator::Rosenbrock`]: the fast integrator, the linearly implicit L-stable
-//!   Rosenbrock-W method ROS2 (Verwer et al. 1999), its Jacobian refreshed every few steps by
-//!   finite differences; stable for the stiff bending/shear modes at steps far larger than the
-//!   explicit solvers need.
+//! * [`Integrator::Rosenbrock`]: the fast integrator, the linearly implicit, L-stable
+//!   Rosenbrock-W method ROS34PW2 (Rang & Angermann 2005, order 3 for any Jacobian
+//!   approximation), its Jacobian refreshed every 10 steps by finite differences. It stays
+//!   stable for the stiff bending/shear modes (eigenvalues down to −1.4e3 1/s with damping ×30,
+//!   more with contact stiffness) at steps 30× larger than the explicit solvers use.
 //!
 //! Invariants: a step never allocates and never panics; a non-finite state or input is an
 //! error ([`SimError`]) and leaves the plant's state unchanged.
@@ -17,6 +18,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::SimError;
+use super::steady::{StaticOptions, StaticSolution, solve_static};
 use crate::model::{HsaModel, HsaParams, Mat3, ModelNumerics, Pose, Vec2, Vec3};
 
 /// Full state `[q, q̇]`.
@@ -34,7 +36,7 @@ pub enum Integrator {
     Dopri5,
     /// Tsitouras 5(4) at constant step (diffrax `Tsit5`).
     Tsit5,
-    /// Linearly implicit Rosenbrock-W (ROS2), order 2, L-stable: the fast integrator.
+    /// Linearly implicit Rosenbrock-W (ROS34PW2), order 3, L-stable: the fast integrator.
     Rosenbrock,
 }
 
@@ -74,12 +76,24 @@ impl PlantConfig {
         internal_dt_secs: 6e-5,
     };
 
-    /// The fast plant: Rosenbrock at 1 ms, damping ×30, exact numerics (the Engine's default).
+    /// The fast plant: Rosenbrock at 2 ms, damping ×30, exact numerics (the Engine's default).
+    /// Within 25 µm of the reference integrator on the ×30 closed-loop runs.
     pub const FAST: Self = Self {
         numerics: ModelNumerics::EXACT,
         damping_multiplier: 30.0,
         integrator: Integrator::Rosenbrock,
+        internal_dt_secs: 2e-3,
+    };
+}
+
+impl PlantConfig {
+    /// The fast plant for nominal (identified) damping: Rosenbrock at 1 ms. Without the ×30
+    /// damping a lightly damped ~240 rad/s bending/shear mode is excited by the 50 Hz loop;
+    /// at 2 ms the L-stable method damps it numerically, at 1 ms it tracks Dopri5 to ~70 µm RMS.
+    pub const FAST_NOMINAL_DAMPING: Self = Self {
+        damping_multiplier: 1.0,
         internal_dt_secs: 1e-3,
+        ..Self::FAST
     };
 }
 
@@ -249,8 +263,35 @@ const TSIT5: Tableau = Tableau {
     stages: 6,
 };
 
-/// γ of ROS2 (Verwer et al. 1999): `1 + 1/√2` makes it L-stable.
-const ROS2_GAMMA: f64 = 1.0 + std::f64::consts::FRAC_1_SQRT_2;
+/// ROS34PW2 (Rang & Angermann 2005): a 4-stage Rosenbrock-W method of order 3 for any
+/// Jacobian approximation, L-stable and stiffly accurate. Hairer–Wanner form:
+/// `(I − γhJ) k_i = h f(y + Σ_j a_ij k_j) + hJ Σ_j γ_ij k_j`, `y⁺ = y + Σ b_i k_i`.
+#[allow(clippy::excessive_precision)]
+mod ros34pw2 {
+    pub const GAMMA: f64 = 4.3586652150845900e-1;
+    pub const A: [[f64; 3]; 4] = [
+        [0.0, 0.0, 0.0],
+        [8.7173304301691801e-1, 0.0, 0.0],
+        [8.4457060015369423e-1, -1.1299064236484185e-1, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    pub const G: [[f64; 3]; 4] = [
+        [0.0, 0.0, 0.0],
+        [-8.7173304301691801e-1, 0.0, 0.0],
+        [-9.0338057013044082e-1, 5.4180672388095326e-2, 0.0],
+        [
+            2.4212380706095346e-1,
+            -1.2232505839045147,
+            5.4526025533510214e-1,
+        ],
+    ];
+    pub const B: [f64; 4] = [
+        2.4212380706095346e-1,
+        -1.2232505839045147,
+        1.5452602553351020,
+        4.3586652150845900e-1,
+    ];
+}
 
 /// The right-hand side `y' = [q̇, q̈]` for a held φ.
 struct Rhs<'a, F: ExternalForce> {
@@ -294,8 +335,8 @@ impl<F: ExternalForce> Rhs<'_, F> {
     }
 }
 
-/// Rosenbrock steps between Jacobian refreshes (ROS2 is a W-method: its order does not
-/// depend on the Jacobian being current, only its stability margin does).
+/// Rosenbrock steps between Jacobian refreshes (a W-method keeps its order with a stale
+/// Jacobian; only its stability margin depends on it being current).
 const JACOBIAN_REFRESH_STEPS: u32 = 10;
 
 /// The simulated robot.
@@ -378,6 +419,17 @@ impl Plant {
     pub fn reset(&mut self) {
         self.state = PlantState::default();
         self.time_secs = 0.0;
+    }
+
+    /// Static equilibrium for a constant φ (`G + K = α`), solved with the exact model
+    /// whatever the plant's numerics (the ε-snap has no root for symmetric φ).
+    ///
+    /// # Errors
+    ///
+    /// [`SimError`] if φ is not finite or the solve does not converge.
+    pub fn steady_state(&self, phi: &Vec2) -> Result<StaticSolution, SimError> {
+        let exact = self.model.with_numerics(ModelNumerics::EXACT)?;
+        solve_static(&exact, phi, &StaticOptions::default())
     }
 
     /// End-effector pose at the current state.
@@ -479,7 +531,7 @@ fn integrate<F: ExternalForce>(
                     jac = rhs.jacobian(&y, &f0)?;
                     *evals += 6;
                 }
-                ros2_step(rhs, &jac, &y, &f0, h, evals)?
+                ros_step(rhs, &jac, &y, &f0, h, evals)?
             }
         };
         steps += 1;
@@ -515,9 +567,8 @@ fn rk_step<F: ExternalForce>(
     Ok(y + acc * h)
 }
 
-/// One ROS2 step: `(I − γhJ) k₁ = f(y)`, `(I − γhJ) k₂ = f(y + h k₁) − 2k₁`,
-/// `y⁺ = y + h(3/2 k₁ + 1/2 k₂)`. Second order for any `J`, L-stable.
-fn ros2_step<F: ExternalForce>(
+/// One ROS34PW2 step with Jacobian approximation `j`.
+fn ros_step<F: ExternalForce>(
     rhs: &Rhs<'_, F>,
     j: &Mat6,
     y: &State6,
@@ -525,12 +576,25 @@ fn ros2_step<F: ExternalForce>(
     h: f64,
     evals: &mut u64,
 ) -> Result<State6, SimError> {
-    let w = Mat6::identity() - j * (ROS2_GAMMA * h);
-    let lu = w.lu();
-    let singular = || SimError::Singular { what: "I - γhJ" };
-    let k1 = lu.solve(f0).ok_or_else(singular)?;
-    let f1 = rhs.eval(&(y + k1 * h))?;
-    *evals += 1;
-    let k2 = lu.solve(&(f1 - k1 * 2.0)).ok_or_else(singular)?;
-    Ok(y + (k1 * 1.5 + k2 * 0.5) * h)
+    use ros34pw2::{A, B, G, GAMMA};
+    let lu = (Mat6::identity() - j * (GAMMA * h)).lu();
+    let mut k = [State6::zeros(); 4];
+    for i in 0..4 {
+        let f = if i == 0 {
+            *f0
+        } else {
+            let mut yi = *y;
+            let mut gk = State6::zeros();
+            for jj in 0..i {
+                yi += k[jj] * A[i][jj];
+                gk += k[jj] * G[i][jj];
+            }
+            *evals += 1;
+            rhs.eval(&yi)? + j * gk
+        };
+        k[i] = lu
+            .solve(&(f * h))
+            .ok_or(SimError::Singular { what: "I - γhJ" })?;
+    }
+    Ok(y + k[0] * B[0] + k[1] * B[1] + k[2] * B[2] + k[3] * B[3])
 }
