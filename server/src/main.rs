@@ -22,7 +22,7 @@ enum Command {
     /// Run the console (default): web pages, REST + WebSocket API, the live pipeline.
     Serve(ServeArgs),
     /// Train and cross-validate the decoder over EDF/EDF+ recordings, one subject per folder.
-    Evaluate(softbci_server::evaluate::EvaluateArgs),
+    Evaluate(Box<softbci_server::evaluate::EvaluateArgs>),
 }
 
 #[derive(Debug, Default, clap::Args)]
@@ -45,7 +45,7 @@ async fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command.unwrap_or(Command::Serve(ServeArgs::default())) {
         Command::Serve(args) => serve(args).await,
-        Command::Evaluate(args) => softbci_server::evaluate::run(args),
+        Command::Evaluate(args) => softbci_server::evaluate::run(*args),
     }
 }
 
