@@ -10,6 +10,11 @@ use super::kinematics::PointKin;
 use super::series::Shape;
 use super::{HsaModel, Mat3, Mat3x2, ModelError, Vec2, Vec3, check_finite, j_beta};
 
+/// Output selectors of `HsaModel::accumulate`.
+const C_NONE: u8 = 0;
+const C_MATRIX: u8 = 1;
+const C_VECTOR: u8 = 2;
+
 /// Inertia, Coriolis and gravity terms at one state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DynamicsTerms {
@@ -54,20 +59,27 @@ impl HsaModel {
         Vec2::from(self.params.gravity_m_s2)
     }
 
-    /// M (and C, G when asked) in one pass: the hot path of the plant and the controller.
+    /// M (and C or C q̇, and G when asked) in one pass: the hot path of the plant and the
+    /// controller. `CM` selects the Coriolis output: [`C_NONE`], [`C_MATRIX`] or [`C_VECTOR`]
+    /// (`C q̇` only, cheaper, for the forward dynamics).
     ///
     /// The two rods share the backbone Jacobian `B` at a node and differ by `r_j E` with
     /// `E = [∂R(κs)e_x/∂κ, 0, 0]`, so `Σ_j m_j J_jᵀJ_j = W₀BᵀB + W₁(BᵀE + EᵀB) + W₂EᵀE` with
     /// the node's mass moments `W_k = Σ_j m_j r_jᵏ` (same for C with J̇, and for G).
     #[inline]
-    fn accumulate(&self, q: &Vec3, qd: Option<&Vec3>, with_g: bool) -> DynamicsTerms {
+    fn accumulate<const CM: u8>(&self, q: &Vec3, qd: &Vec3, with_g: bool) -> (DynamicsTerms, Vec3) {
         let d = &self.d;
         let xi = self.effective_strain(q, self.numerics.dynamics);
         let grav = self.gravity_vector();
         let mut m = Mat3::zeros();
         let mut c = Mat3::zeros();
+        let mut cqd = Vec3::zeros();
         let mut g = Vec3::zeros();
         let zero = Vec2::zeros();
+        // J̇ q̇ of a point = h₀₀ κ̇² + 2κ̇(h₀₁ σ̇_sh + h₀₂ σ̇_a) (only κ-rows of H are non-zero).
+        let jdot_qd = |pt: &PointKin| {
+            pt.h00 * (qd[0] * qd[0]) + (pt.h01 * qd[1] + pt.h02 * qd[2]) * (2.0 * qd[0])
+        };
         for (i, &s) in d.nodes.iter().enumerate() {
             let [w0, w1, w2] = d.node_moments[i];
             let sh = Shape::at(xi[0] * s);
@@ -81,9 +93,10 @@ impl HsaModel {
                 m[(0, k)] += w1 * bte[k];
             }
             m[(0, 0)] += w2 * e.norm_squared();
-            if let Some(qd) = qd {
+            // Ė's only column, κ̇ included.
+            let ed = Vec2::new(-sh.cos, -sh.sin) * (s * s * qd[0]);
+            if CM == C_MATRIX {
                 let bd = b.jdot(qd);
-                let ed = Vec2::new(-sh.cos, -sh.sin) * (s * s * qd[0]);
                 c += b.j.tr_mul(&bd) * w0;
                 let bt_ed = b.j.tr_mul(&ed);
                 let et_bd = bd.tr_mul(&e);
@@ -92,6 +105,11 @@ impl HsaModel {
                     c[(0, k)] += w1 * et_bd[k];
                 }
                 c[(0, 0)] += w2 * e.dot(&ed);
+            } else if CM == C_VECTOR {
+                let a = jdot_qd(&b);
+                let e_qd = ed * qd[0];
+                cqd += b.j.tr_mul(&(a * w0 + e_qd * w1));
+                cqd[0] += e.dot(&(a * w1 + e_qd * w2));
             }
             if with_g {
                 g -= b.j.tr_mul(&grav) * w0;
@@ -106,25 +124,27 @@ impl HsaModel {
             }
             let pt = self.point_kin(&xi, d.l, &o, &sh);
             m += pt.j.tr_mul(&pt.j) * mass;
-            if let Some(qd) = qd {
+            if CM == C_MATRIX {
                 c += pt.j.tr_mul(&pt.jdot(qd)) * mass;
+            } else if CM == C_VECTOR {
+                cqd += pt.j.tr_mul(&jdot_qd(&pt)) * mass;
             }
             if with_g {
                 g -= pt.j.tr_mul(&grav) * mass;
             }
         }
         m[(0, 0)] += d.m00_rotary;
-        DynamicsTerms { m, c, g }
+        (DynamicsTerms { m, c, g }, cqd)
     }
 
     /// M, C and G in one pass over the mass points.
     pub fn dynamics(&self, q: &Vec3, qd: &Vec3) -> DynamicsTerms {
-        self.accumulate(q, Some(qd), true)
+        self.accumulate::<C_MATRIX>(q, qd, true).0
     }
 
     /// Inertia matrix `M(q)`.
     pub fn mass_matrix(&self, q: &Vec3) -> Mat3 {
-        self.accumulate(q, None, false).m
+        self.accumulate::<C_NONE>(q, &Vec3::zeros(), false).0.m
     }
 
     /// Coriolis matrix `C(q, q̇)`.
@@ -134,7 +154,7 @@ impl HsaModel {
 
     /// Gravity force `G(q)`.
     pub fn gravity(&self, q: &Vec3) -> Vec3 {
-        self.accumulate(q, None, true).g
+        self.accumulate::<C_NONE>(q, &Vec3::zeros(), true).0.g
     }
 
     /// Potential energy of gravity `U(q) = −Σ m gᵀ p` (rods, platform, payload), J.
@@ -244,9 +264,9 @@ impl HsaModel {
         check_finite("qdot", qd.as_slice())?;
         check_finite("phi", phi.as_slice())?;
         check_finite("tau_ext", tau_ext.as_slice())?;
-        let t = self.dynamics(q, qd);
-        let rhs = self.actuation(q, phi) - t.c * qd - t.g - self.elastic_force(q) - damping * qd
-            + tau_ext;
+        let (t, cqd) = self.accumulate::<C_VECTOR>(q, qd, true);
+        let rhs =
+            self.actuation(q, phi) - cqd - t.g - self.elastic_force(q) - damping * qd + tau_ext;
         let chol = t.m.cholesky().ok_or(ModelError::SingularMass {
             q: [q[0], q[1], q[2]],
         })?;
@@ -323,6 +343,27 @@ mod tests {
             let fd = (m.actuation(&(q + dq), &phi) - m.actuation(&(q - dq), &phi)) / (2.0 * h);
             assert!((fd - jq.column(k)).abs().max() < 1e-9);
         }
+    }
+
+    #[test]
+    fn forward_dynamics_uses_the_same_coriolis_force_as_the_matrix() {
+        let m = model();
+        let (q, qd, phi) = (
+            Vec3::new(-7.0, 0.03, 0.2),
+            Vec3::new(15.0, -0.1, 0.5),
+            Vec2::new(2.0, 0.5),
+        );
+        let d = m.damping_matrix();
+        let t = m.dynamics(&q, &qd);
+        let rhs = m.actuation(&q, &phi) - t.c * qd - t.g - m.elastic_force(&q) - d * qd;
+        let want = t.m.cholesky().unwrap().solve(&rhs);
+        let got = m
+            .forward_dynamics(&q, &qd, &phi, &d, &Vec3::zeros())
+            .unwrap();
+        assert!(
+            (got - want).abs().max() <= 1e-10 * want.abs().max(),
+            "{got:?} vs {want:?}"
+        );
     }
 
     #[test]

@@ -76,40 +76,51 @@ pub(crate) struct Shape {
     pub cos: f64,
 }
 
-/// `Σ c_k w^k` as a dot product with precomputed powers (independent multiplies pipeline
-/// better than a Horner chain; the terms decrease fast, so accuracy is the same).
+/// `Σ_{k<N} c_k w^k` as a dot product with precomputed powers (independent multiplies
+/// pipeline better than a Horner chain; the terms decrease fast, so accuracy is the same).
 #[inline(always)]
-fn series(c: &[f64; TERMS], powers: &[f64; TERMS]) -> f64 {
+fn series<const N: usize>(c: &[f64; TERMS], powers: &[f64; N]) -> f64 {
     let mut acc = 0.0;
-    for k in (0..TERMS).rev() {
+    for k in (0..N).rev() {
         acc += c[k] * powers[k];
     }
     acc
+}
+
+/// Terms enough for `|z| < 0.3`: the first omitted term is below 1e-16 of each function.
+const TERMS_SMALL: usize = 6;
+
+#[inline(always)]
+fn taylor<const N: usize>(z: f64) -> Shape {
+    let w = z * z;
+    let mut powers = [1.0; N];
+    for k in 1..N {
+        powers[k] = powers[k - 1] * w;
+    }
+    let c = &COEFFS;
+    let s = series(&c.s, &powers);
+    let cm = z * series(&c.cm_over_z, &powers);
+    Shape {
+        s,
+        ds: z * series(&c.ds_over_z, &powers),
+        d2s: series(&c.d2s, &powers),
+        cm,
+        dcm: series(&c.dcm, &powers),
+        d2cm: z * series(&c.d2cm_over_z, &powers),
+        sin: z * s,
+        cos: 1.0 - z * cm,
+    }
 }
 
 impl Shape {
     /// Evaluates the shape functions at `z`.
     #[inline]
     pub fn at(z: f64) -> Self {
-        if z.abs() < 1.0 {
-            let w = z * z;
-            let mut powers = [1.0; TERMS];
-            for k in 1..TERMS {
-                powers[k] = powers[k - 1] * w;
-            }
-            let c = &COEFFS;
-            let s = series(&c.s, &powers);
-            let cm = z * series(&c.cm_over_z, &powers);
-            Self {
-                s,
-                ds: z * series(&c.ds_over_z, &powers),
-                d2s: series(&c.d2s, &powers),
-                cm,
-                dcm: series(&c.dcm, &powers),
-                d2cm: z * series(&c.d2cm_over_z, &powers),
-                sin: z * s,
-                cos: 1.0 - z * cm,
-            }
+        let a = z.abs();
+        if a < 0.3 {
+            taylor::<TERMS_SMALL>(z)
+        } else if a < 1.0 {
+            taylor::<TERMS>(z)
         } else {
             let (sin, cos) = z.sin_cos();
             let omc = 1.0 - cos;
@@ -132,6 +143,26 @@ impl Shape {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn short_and_long_series_agree_at_their_switch() {
+        for z in [0.2999999, -0.2999999] {
+            let (a, b) = (taylor::<TERMS_SMALL>(z), taylor::<TERMS>(z));
+            for (x, y) in [
+                (a.s, b.s),
+                (a.ds, b.ds),
+                (a.d2s, b.d2s),
+                (a.cm, b.cm),
+                (a.dcm, b.dcm),
+                (a.d2cm, b.d2cm),
+            ] {
+                assert!(
+                    (x - y).abs() <= 4e-16 * y.abs().max(1e-3),
+                    "{x} vs {y} at {z}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn series_and_closed_forms_agree_at_the_switch() {
