@@ -314,6 +314,15 @@ mod tests {
     }
 
     #[test]
+    fn without_end_effector_the_tip_is_the_platform_surface() {
+        let m = HsaModel::new(HsaParams::fpu_without_end_effector(), ModelNumerics::EXACT).unwrap();
+        let p = m.fk_ee(&Vec3::zeros());
+        assert!((p.y_m - 0.110).abs() < 1e-15, "{p:?}");
+        let with = model(ModelNumerics::EXACT);
+        assert!((with.moving_mass_kg() - m.moving_mass_kg() - 0.018).abs() < 1e-15);
+    }
+
+    #[test]
     fn jacobian_and_its_derivative_match_finite_differences() {
         let m = model(ModelNumerics::EXACT);
         for q in [
