@@ -211,6 +211,8 @@ pub struct FeatureExtractor {
     align_delay: Vec<usize>,
     /// Per band: ring of the last `window + align_delay` squared outputs.
     rings: Vec<Vec<Frame>>,
+    /// Per band: next slot to write in the ring (= the oldest entry).
+    heads: Vec<usize>,
     /// Latest band-filtered values (before squaring), per band.
     last_band: Vec<Frame>,
     /// Frames since the last window reset (saturating).
@@ -255,7 +257,7 @@ impl FeatureExtractor {
             vec![0; delays.len()]
         };
         let window = config.window_samples();
-        let rings = align_delay
+        let rings: Vec<Vec<Frame>> = align_delay
             .iter()
             .map(|d| vec![[0.0; N_CHANNELS]; window + d])
             .collect();
@@ -273,6 +275,7 @@ impl FeatureExtractor {
             },
             last_band: vec![[0.0; N_CHANNELS]; bands.len()],
             bands: bands.iter().map(|s| triple(s)).collect(),
+            heads: vec![0; rings.len()],
             align_delay,
             rings,
             since_reset: 0,
@@ -356,8 +359,14 @@ impl FeatureExtractor {
             }
             self.last_band[b] = y;
             let ring = &mut self.rings[b];
-            let slot = (self.total % ring.len() as u64) as usize;
-            ring[slot] = [y[0] * y[0], y[1] * y[1], y[2] * y[2]];
+            let head = &mut self.heads[b];
+            if let Some(slot) = ring.get_mut(*head) {
+                *slot = [y[0] * y[0], y[1] * y[1], y[2] * y[2]];
+            }
+            *head += 1;
+            if *head == ring.len() {
+                *head = 0;
+            }
         }
         self.total += 1;
         self.since_reset = self.since_reset.saturating_add(1);
@@ -372,13 +381,14 @@ impl FeatureExtractor {
     /// (`n_features` values, aggregator order). Meaningful once [`Self::ready`].
     pub fn mean_power(&self, out: &mut [f64]) {
         for (b, ring) in self.rings.iter().enumerate() {
-            let len = ring.len() as u64;
-            let delay = self.align_delay[b] as u64;
-            // Oldest sample of the window: total − delay − window (chronological summation).
-            let start = self.total + len - delay - self.window as u64;
+            // The ring holds the last `window + delay` squares, oldest at `head`; the window is
+            // its oldest `window` entries, summed in chronological order (at most two slices).
+            let head = self.heads[b];
+            let (newer, older) = ring.split_at(head.min(ring.len()));
+            let first = older.len().min(self.window);
+            let second = self.window - first;
             let mut acc = [0.0; N_CHANNELS];
-            for i in 0..self.window as u64 {
-                let v = &ring[((start + i) % len) as usize];
+            for v in older[..first].iter().chain(&newer[..second.min(newer.len())]) {
                 for (a, x) in acc.iter_mut().zip(v) {
                     *a += x;
                 }
