@@ -13,8 +13,9 @@
 //!
 //! **Transport.** `mode = "multicast"` (Motive's default: command handshake on port 1510, data on
 //! 239.255.42.99:1511), `"unicast"` (handshake, frames on the command socket, keep-alives every
-//! 250 ms) or `"listen"` (bind a UDP address and decode with the configured version — tests and
-//! relays). The receiver is a blocking loop on the named thread `natnet-rx`.
+//! 250 ms, and NAT_CONNECT again every second while holding, so a restarted Motive streams again)
+//! or `"listen"` (bind a UDP address and decode with the configured version — tests and relays).
+//! The receiver is a blocking loop on the named thread `natnet-rx`.
 //!
 //! Invariant: [`MocapProcessor::on_datagram`] never panics on any bytes (fuzzed).
 
@@ -240,6 +241,11 @@ impl MocapProcessor {
             reason: HoldReason::NoFrames,
             decode_errors: 0,
         })
+    }
+
+    /// Whether the processor is holding (no valid frame for longer than `dropout_ms`).
+    pub fn is_holding(&self) -> bool {
+        self.holding
     }
 
     /// Datagrams that did not decode so far.
@@ -474,6 +480,9 @@ impl Drop for NatNetReceiver {
 }
 
 const KEEPALIVE: Duration = Duration::from_millis(250);
+/// While holding in unicast mode, repeat NAT_CONNECT this often: a restarted Motive has forgotten
+/// its unicast clients.
+const RECONNECT: Duration = Duration::from_secs(1);
 const POLL: Duration = Duration::from_millis(10);
 
 fn receive<S: Sink<MocapEvent>>(
@@ -485,6 +494,8 @@ fn receive<S: Sink<MocapEvent>>(
     let mut buf = vec![0u8; natnet::net::MIN_DATA_BUFFER];
     let mut out = Vec::new();
     let mut last_keepalive: Option<Instant> = None;
+    let mut last_connect = Instant::now();
+    let connect = natnet::command::connect_request().ok();
     let set_timeout = match &transport {
         Transport::Data(d) => d.set_read_timeout(Some(POLL)),
         Transport::Unicast(c) => c.set_read_timeout(Some(POLL)),
@@ -499,6 +510,14 @@ fn receive<S: Sink<MocapEvent>>(
                 if last_keepalive.is_none_or(|t| t.elapsed() >= KEEPALIVE) {
                     let _ = c.send(&natnet::command::keepalive_datagram());
                     last_keepalive = Some(Instant::now());
+                }
+                if processor.is_holding()
+                    && last_connect.elapsed() >= RECONNECT
+                    && let Some(request) = &connect
+                {
+                    // The SERVERINFO reply is not a frame; the processor ignores it.
+                    let _ = c.send(request.as_bytes());
+                    last_connect = Instant::now();
                 }
                 c.recv(&mut buf)
             }

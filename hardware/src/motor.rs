@@ -270,8 +270,19 @@ impl<B: MotorBus, S: Sink<MotorEvent>> SafeOnDrop<B, S> {
             other => other,
         };
         self.finished = true;
-        self.sink.deliver(MotorEvent::Stopped(reason.clone()));
+        deliver_final(&mut self.sink, MotorEvent::Stopped(reason.clone()));
         reason
+    }
+}
+
+/// The last event must reach the operator: retry a busy sink for up to 100 ms (the motors are
+/// already safe, so waiting costs nothing).
+fn deliver_final<S: Sink<MotorEvent>>(sink: &mut S, event: MotorEvent) {
+    for _ in 0..50 {
+        match sink.deliver(event.clone()) {
+            Delivery::Dropped => std::thread::sleep(Duration::from_millis(2)),
+            Delivery::Delivered | Delivery::Closed => return,
+        }
     }
 }
 
@@ -279,12 +290,15 @@ impl<B: MotorBus, S: Sink<MotorEvent>> Drop for SafeOnDrop<B, S> {
     fn drop(&mut self) {
         if !self.finished {
             let made_safe = self.bus.make_safe().is_ok();
-            self.sink
-                .deliver(MotorEvent::Stopped(StopReason::Fault(MotorFault {
-                    kind: FaultKind::Panic,
-                    message: "motor driver thread panicked".into(),
-                    made_safe,
-                })));
+            let fault = MotorFault {
+                kind: FaultKind::Panic,
+                message: "motor driver thread panicked".into(),
+                made_safe,
+            };
+            deliver_final(
+                &mut self.sink,
+                MotorEvent::Stopped(StopReason::Fault(fault)),
+            );
         }
     }
 }

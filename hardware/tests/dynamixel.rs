@@ -550,3 +550,25 @@ fn the_driver_acts_on_the_newest_goal_when_commands_queue_up() {
     assert_eq!(driver.shutdown(), StopReason::Shutdown);
     assert_eq!(safe_calls.load(Ordering::SeqCst), 1);
 }
+
+#[test]
+fn the_stop_event_reaches_a_busy_sink() {
+    let (emu, port) = emulator();
+    // Room for one event only, and nobody reading yet.
+    let (tx, rx) = sync_channel(1);
+    let (driver, _) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    driver.try_goal([0.2, 0.2]).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    driver.estop();
+    std::thread::sleep(Duration::from_millis(30));
+    assert!(matches!(
+        rx.recv_timeout(Duration::from_secs(1)).unwrap(),
+        MotorEvent::State(_)
+    ));
+    assert_eq!(
+        rx.recv_timeout(Duration::from_secs(1)).unwrap(),
+        MotorEvent::Stopped(StopReason::EStop),
+        "the final event is retried, not dropped"
+    );
+    assert!(IDS.iter().all(|id| emu.torque_enabled(*id) == Some(false)));
+}

@@ -324,3 +324,93 @@ fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
     );
     rx_thread.stop();
 }
+
+#[test]
+fn unicast_reconnects_after_motive_restarts() {
+    let motive_cmd = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = motive_cmd.local_addr().unwrap().port();
+    let fake = std::thread::Builder::new()
+        .name("fake-motive".into())
+        .spawn(move || {
+            let info = ServerInfo {
+                application_name: "Motive".into(),
+                server_version: Version::new(3, 1, 0, 0),
+                protocol_version: Version::V4_1,
+                high_res_clock_frequency: CLOCK_HZ,
+                connection: ConnectionInfo {
+                    data_port: 1511,
+                    multicast: false,
+                    multicast_group: [239, 255, 42, 99],
+                },
+            };
+            let server = SyntheticServer::new(Version::V4_1, CLOCK_HZ);
+            motive_cmd
+                .set_read_timeout(Some(Duration::from_secs(5)))
+                .unwrap();
+            let mut buf = [0u8; 2048];
+            let mut connects = 0;
+            let mut frame = 0;
+            // Two lives of Motive: each answers a NAT_CONNECT and streams 25 frames, then the
+            // first one "restarts" (forgets the client and goes quiet).
+            while connects < 2 {
+                let (n, client) = motive_cmd.recv_from(&mut buf).unwrap();
+                if n < 4 || u16::from_le_bytes([buf[0], buf[1]]) != natnet::NAT_CONNECT {
+                    continue; // keep-alives
+                }
+                connects += 1;
+                motive_cmd
+                    .send_to(&info.to_datagram().unwrap(), client)
+                    .unwrap();
+                for _ in 0..25 {
+                    let t = 3.0 + f64::from(frame) * DT;
+                    motive_cmd
+                        .send_to(&server.datagram(frame, t, &bodies(t)).unwrap(), client)
+                        .unwrap();
+                    frame += 1;
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+            }
+            connects
+        })
+        .unwrap();
+    let cfg = NatNetConfig {
+        mode: NatNetMode::Unicast,
+        server: Ipv4Addr::LOCALHOST,
+        command_port: port,
+        local_interface: Ipv4Addr::LOCALHOST,
+        ..NatNetConfig::default()
+    };
+    let (tx, rx) = sync_channel(1024);
+    let rx_thread = NatNetReceiver::spawn(&cfg, tx).unwrap();
+    let mut events = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while samples(&events).len() < 50 && Instant::now() < deadline {
+        if let Ok(e) = rx.recv_timeout(Duration::from_millis(20)) {
+            events.push(e);
+        }
+    }
+    assert_eq!(
+        fake.join().unwrap(),
+        2,
+        "the receiver sent NAT_CONNECT again while holding"
+    );
+    assert_eq!(samples(&events).len(), 50, "{events:?}");
+    let hold = events
+        .iter()
+        .position(|e| {
+            matches!(
+                e,
+                MocapEvent::Hold {
+                    reason: HoldReason::NoFrames,
+                    ..
+                }
+            )
+        })
+        .unwrap();
+    let resumed = events
+        .iter()
+        .position(|e| *e == MocapEvent::Resumed)
+        .unwrap();
+    assert!(hold < resumed);
+    rx_thread.stop();
+}
