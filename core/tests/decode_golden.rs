@@ -222,11 +222,12 @@ fn metrics_match_scikit_learn_and_scipy() {
     close(m.kappa.unwrap(), "kappa");
     close(m.roc_auc.unwrap(), "roc_auc");
     let cm = rows(&g["confusion"]);
-    for t in 0..2 {
-        for p in 0..2 {
-            assert_eq!(m.confusion[t][p] as f64, cm[t][p]);
-        }
-    }
+    let got: Vec<Vec<f64>> = m
+        .confusion
+        .iter()
+        .map(|row| row.iter().map(|&c| c as f64).collect())
+        .collect();
+    assert_eq!(got, cm);
     for case in g["binom"].as_array().unwrap() {
         let n = case["n"].as_u64().unwrap();
         let p = case["p"].as_f64().unwrap();

@@ -135,7 +135,7 @@ fn trains_both_classifiers_with_reports() {
 #[test]
 fn a_session_may_train_imagery_only() {
     let rec = synthetic(2, &alternating(16, CueLabel::Rest, CueLabel::Imagery));
-    let (model, report) = train(&[rec.clone()], &imagery_config()).unwrap();
+    let (model, report) = train(std::slice::from_ref(&rec), &imagery_config()).unwrap();
     assert!(model.jaw.is_none() && report.jaw.is_none());
     let mut dec = StreamingDecoder::new(&model).unwrap();
     let mut out = Vec::new();
@@ -156,7 +156,7 @@ fn streaming_matches_the_training_windows() {
         },
         ..imagery_config()
     };
-    let (model, _) = train(&[rec.clone()], &config).unwrap();
+    let (model, _) = train(std::slice::from_ref(&rec), &config).unwrap();
     let clf = model.imagery.as_ref().unwrap();
     let cleaning = clf.ica.as_ref().map(|i| i.cleaning_matrix());
     let trials = trial_features(&rec, &config, cleaning).unwrap();
@@ -240,7 +240,7 @@ proptest! {
 static FIXTURE: std::sync::LazyLock<(TrainedDecoder, TrainingRecording)> =
     std::sync::LazyLock::new(|| {
         let rec = synthetic(4, &alternating(10, CueLabel::Rest, CueLabel::Imagery));
-        let (model, _) = train(&[rec.clone()], &imagery_config()).unwrap();
+        let (model, _) = train(std::slice::from_ref(&rec), &imagery_config()).unwrap();
         (model, rec)
     });
 

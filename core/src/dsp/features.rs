@@ -388,7 +388,10 @@ impl FeatureExtractor {
             let first = older.len().min(self.window);
             let second = self.window - first;
             let mut acc = [0.0; N_CHANNELS];
-            for v in older[..first].iter().chain(&newer[..second.min(newer.len())]) {
+            for v in older[..first]
+                .iter()
+                .chain(&newer[..second.min(newer.len())])
+            {
                 for (a, x) in acc.iter_mut().zip(v) {
                     *a += x;
                 }
