@@ -68,6 +68,12 @@ fn lda_matches_scikit_learn() {
         );
         let want_pred = case["predict"].as_array().unwrap();
         let want_proba = vec_f64(&case["proba"]);
+        let worst = xt
+            .iter()
+            .zip(&want_proba)
+            .map(|(r, w)| (lda.probability(r) - w).abs())
+            .fold(0.0f64, f64::max);
+        eprintln!("LDA {kind:?}: largest probability difference {worst:.1e}");
         for (i, row) in xt.iter().enumerate() {
             let out = lda.predict(row);
             assert_eq!(
@@ -177,6 +183,7 @@ fn fastica_matches_scikit_learn_up_to_sign_and_order() {
     .unwrap();
     assert!(same.converged);
     let e = match_rows(&same.unmixing, &want) / scale;
+    eprintln!("FastICA, scikit-learn's w_init: relative difference {e:.1e}");
     assert!(e <= 1e-6, "same init: relative difference {e:e}");
     for (a, b) in same.mean.iter().zip(&want_mean) {
         assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0));
@@ -186,6 +193,7 @@ fn fastica_matches_scikit_learn_up_to_sign_and_order() {
     let own = FastIca::fit(&x, &FastIcaOptions::seeded(0, max_iter, tol)).unwrap();
     assert!(own.converged);
     let e = match_rows(&own.unmixing, &want) / scale;
+    eprintln!("FastICA, own seeded init: relative difference {e:.1e}");
     assert!(e <= 1e-6, "own init: relative difference {e:e}");
     // The mixing matrix is its inverse.
     assert!(

@@ -80,6 +80,7 @@ fn butterworth_designs_and_outputs_match_scipy() {
         let mut y = x.clone();
         f.process_in_place(&mut y);
         let e = rel_err(&y, &vec_f64(&case["y"]));
+        eprintln!("butter {band:?} N={order} fs={fs}: output rel err {e:.1e}");
         assert!(e <= TOL, "{band:?} N={order} fs={fs}: output rel err {e:e}");
     }
 }
@@ -119,6 +120,7 @@ fn resample_poly_matches_scipy() {
         let want = vec_f64(&case["y"]);
         let got = resample_poly(&x, up, down);
         let e = rel_err(&got, &want);
+        eprintln!("resample_poly {up}/{down}: rel err {e:.1e}");
         assert!(e <= TOL, "{up}/{down}: rel err {e:e}");
 
         // The streaming resampler computes the same sums causally, delayed.
