@@ -13,3 +13,4 @@ pub mod mocap;
 pub mod motor;
 pub mod openvibe;
 pub mod sink;
+mod worker;

@@ -15,15 +15,14 @@
 //!
 //! LSL discovery multicasts; the tests run inside a private network namespace with only `lo`.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use labstream::{Buffer, Channel, Chunk, Format, Inlet, Outlet, Post, Query, StreamInfo};
 use serde::Deserialize;
 
 use crate::sink::{Delivery, Sink};
+use crate::worker::Workers;
 
 /// Why an LSL stream could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -183,8 +182,7 @@ pub enum EegEvent {
 /// The running EEG inlet thread. Dropping it stops the thread.
 #[derive(Debug)]
 pub struct LslEegInlet {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    workers: Workers,
 }
 
 impl LslEegInlet {
@@ -240,42 +238,22 @@ impl LslEegInlet {
             labels: channels.iter().map(|c| c.label.clone()).collect(),
             units: channels.iter().map(|c| c.unit.clone()).collect(),
         };
-        let stop = Arc::new(AtomicBool::new(false));
         let max_chunk = config.max_chunk_samples.max(1);
         let stall = Duration::from_millis(config.stall_ms.max(1));
-        let thread = std::thread::Builder::new()
-            .name("lsl-eeg".into())
-            .spawn({
-                let stop = Arc::clone(&stop);
-                let n = description.channels;
-                move || pull_loop(inlet, n, max_chunk, stall, sink, &stop)
+        let mut workers = Workers::default();
+        let stop = workers.flag();
+        let n = description.channels;
+        workers
+            .spawn("lsl-eeg", move || {
+                pull_loop(inlet, n, max_chunk, stall, sink, &stop)
             })
             .map_err(LslError::Spawn)?;
-        Ok((
-            Self {
-                stop,
-                thread: Some(thread),
-            },
-            description,
-        ))
+        Ok((Self { workers }, description))
     }
 
-    /// Stops the thread and waits for it.
+    /// Stops the thread and waits for it (dropping the handle does the same).
     pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for LslEegInlet {
-    fn drop(&mut self) {
-        self.shutdown();
+        self.workers.stop();
     }
 }
 

@@ -20,9 +20,7 @@
 //! Invariant: [`MocapProcessor::on_datagram`] never panics on any bytes (fuzzed).
 
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use natnet::net::{CommandClient, DataClient};
@@ -31,6 +29,7 @@ use serde::Deserialize;
 use softbci_core::estimate::{MocapFrameMap, PlanarPose, SavGolDerivative};
 
 use crate::sink::{Delivery, Sink};
+use crate::worker::Workers;
 
 /// How frames reach us.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -376,8 +375,7 @@ enum Transport {
 #[derive(Debug)]
 pub struct NatNetReceiver {
     local_addr: SocketAddr,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    workers: Workers,
 }
 
 impl NatNetReceiver {
@@ -440,18 +438,16 @@ impl NatNetReceiver {
             Transport::Unicast(c) => c.local_addr(),
         }
         .map_err(io("local address"))?;
-        let stop = Arc::new(AtomicBool::new(false));
-        let thread = std::thread::Builder::new()
-            .name("natnet-rx".into())
-            .spawn({
-                let stop = Arc::clone(&stop);
-                move || receive(transport, processor, sink, &stop)
+        let mut workers = Workers::default();
+        let stop = workers.flag();
+        workers
+            .spawn("natnet-rx", move || {
+                receive(transport, processor, sink, &stop)
             })
             .map_err(io("spawn thread"))?;
         Ok(Self {
             local_addr,
-            stop,
-            thread: Some(thread),
+            workers,
         })
     }
 
@@ -460,22 +456,9 @@ impl NatNetReceiver {
         self.local_addr
     }
 
-    /// Stops the thread and waits for it.
+    /// Stops the thread and waits for it (dropping the handle does the same).
     pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for NatNetReceiver {
-    fn drop(&mut self) {
-        self.shutdown();
+        self.workers.stop();
     }
 }
 

@@ -29,12 +29,12 @@ use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use serde::Deserialize;
 
 use crate::sink::{Delivery, Sink};
+use crate::worker::Workers;
 
 /// Length of the TCP Writer header, bytes.
 pub const HEADER_LEN: usize = 32;
@@ -476,8 +476,7 @@ enum ReaderMsg {
 /// The running client: two reader threads and a pairing thread. Dropping it stops them.
 #[derive(Debug)]
 pub struct OpenVibeClient {
-    stop: Arc<AtomicBool>,
-    threads: Vec<JoinHandle<()>>,
+    workers: Workers,
 }
 
 impl OpenVibeClient {
@@ -489,9 +488,9 @@ impl OpenVibeClient {
         config: &OpenVibeConfig,
         sink: S,
     ) -> std::io::Result<Self> {
-        let stop = Arc::new(AtomicBool::new(false));
+        let mut workers = Workers::default();
+        let stop = workers.flag();
         let (tx, rx) = sync_channel::<ReaderMsg>(256);
-        let mut threads = Vec::with_capacity(3);
         for (classifier, port, name) in [
             (Classifier::Jaw, config.jaw_port, "openvibe-jaw"),
             (Classifier::Imagery, config.imagery_port, "openvibe-imagery"),
@@ -506,39 +505,18 @@ impl OpenVibeClient {
                 tx: tx.clone(),
                 stop: Arc::clone(&stop),
             };
-            threads.push(
-                std::thread::Builder::new()
-                    .name(name.into())
-                    .spawn(move || reader.run())?,
-            );
+            workers.spawn(name, move || reader.run())?;
         }
         drop(tx);
         let pairer = Pairer::new(Duration::from_millis(config.max_lag_ms), config.max_pending);
-        let stop_pair = Arc::clone(&stop);
-        threads.push(
-            std::thread::Builder::new()
-                .name("openvibe-pair".into())
-                .spawn(move || pair_loop(pairer, &rx, sink, &stop_pair))?,
-        );
-        Ok(Self { stop, threads })
+        workers.spawn("openvibe-pair", move || pair_loop(pairer, &rx, sink, &stop))?;
+        Ok(Self { workers })
     }
 
-    /// Stops every thread and waits for them (bounded by the read and connect timeouts).
+    /// Stops every thread and waits for them (bounded by the read and connect timeouts);
+    /// dropping the handle does the same.
     pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for OpenVibeClient {
-    fn drop(&mut self) {
-        self.shutdown();
+        self.workers.stop();
     }
 }
 

@@ -14,7 +14,6 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use serial2::SerialPort;
@@ -24,6 +23,7 @@ use super::codec::{
     status_error,
 };
 use super::control_table as ct;
+use crate::worker::Workers;
 
 /// What the emulated bus looks like at start.
 #[derive(Debug, Clone, PartialEq)]
@@ -247,8 +247,7 @@ impl Shared {
 #[derive(Debug)]
 pub struct Emulator {
     shared: Arc<Mutex<Shared>>,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    workers: Workers,
 }
 
 fn lock(shared: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -291,22 +290,13 @@ impl Emulator {
             invalid_packets: 0,
             log: Vec::new(),
         }));
-        let stop = Arc::new(AtomicBool::new(false));
-        let thread = std::thread::Builder::new()
-            .name("dxl-emulator".into())
-            .spawn({
-                let shared = Arc::clone(&shared);
-                let stop = Arc::clone(&stop);
-                move || run(device, &shared, &stop)
-            })?;
-        Ok((
-            Self {
-                shared,
-                stop,
-                thread: Some(thread),
-            },
-            host,
-        ))
+        let mut workers = Workers::default();
+        let stop = workers.flag();
+        workers.spawn("dxl-emulator", {
+            let shared = Arc::clone(&shared);
+            move || run(device, &shared, &stop)
+        })?;
+        Ok((Self { shared, workers }, host))
     }
 
     /// Every servo stops (or resumes) answering.
@@ -425,22 +415,9 @@ impl Emulator {
         lock(&self.shared).log.clone()
     }
 
-    /// Stops the emulator thread.
+    /// Stops the emulator thread (dropping the handle does the same).
     pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        self.shutdown();
+        self.workers.stop();
     }
 }
 
