@@ -13,15 +13,14 @@
 //!
 //! **Transport.** `mode = "multicast"` (Motive's default: command handshake on port 1510, data on
 //! 239.255.42.99:1511), `"unicast"` (handshake, frames on the command socket, keep-alives every
-//! 250 ms) or `"listen"` (bind a UDP address and decode with the configured version — tests and
-//! relays). The receiver is a blocking loop on the named thread `natnet-rx`.
+//! 250 ms, and NAT_CONNECT again every second while holding, so a restarted Motive streams again)
+//! or `"listen"` (bind a UDP address and decode with the configured version — tests and relays).
+//! The receiver is a blocking loop on the named thread `natnet-rx`.
 //!
 //! Invariant: [`MocapProcessor::on_datagram`] never panics on any bytes (fuzzed).
 
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use natnet::net::{CommandClient, DataClient};
@@ -30,6 +29,7 @@ use serde::Deserialize;
 use softbci_core::estimate::{MocapFrameMap, PlanarPose, SavGolDerivative};
 
 use crate::sink::{Delivery, Sink};
+use crate::worker::Workers;
 
 /// How frames reach us.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -242,6 +242,11 @@ impl MocapProcessor {
         })
     }
 
+    /// Whether the processor is holding (no valid frame for longer than `dropout_ms`).
+    pub fn is_holding(&self) -> bool {
+        self.holding
+    }
+
     /// Datagrams that did not decode so far.
     pub fn decode_errors(&self) -> u64 {
         self.decode_errors
@@ -291,6 +296,9 @@ impl MocapProcessor {
         } else {
             t.timestamp
         };
+        if !t_secs.is_finite() {
+            return self.invalid(HoldReason::BadPose, now, out);
+        }
         let velocity = match self.velocity.push(t_secs, &pose) {
             Ok(v) => v,
             // A repeated or reordered frame: keep the pose, restart the derivative.
@@ -367,8 +375,7 @@ enum Transport {
 #[derive(Debug)]
 pub struct NatNetReceiver {
     local_addr: SocketAddr,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    workers: Workers,
 }
 
 impl NatNetReceiver {
@@ -431,18 +438,16 @@ impl NatNetReceiver {
             Transport::Unicast(c) => c.local_addr(),
         }
         .map_err(io("local address"))?;
-        let stop = Arc::new(AtomicBool::new(false));
-        let thread = std::thread::Builder::new()
-            .name("natnet-rx".into())
-            .spawn({
-                let stop = Arc::clone(&stop);
-                move || receive(transport, processor, sink, &stop)
+        let mut workers = Workers::default();
+        let stop = workers.flag();
+        workers
+            .spawn("natnet-rx", move || {
+                receive(transport, processor, sink, &stop)
             })
             .map_err(io("spawn thread"))?;
         Ok(Self {
             local_addr,
-            stop,
-            thread: Some(thread),
+            workers,
         })
     }
 
@@ -451,26 +456,16 @@ impl NatNetReceiver {
         self.local_addr
     }
 
-    /// Stops the thread and waits for it.
+    /// Stops the thread and waits for it (dropping the handle does the same).
     pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    fn shutdown(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for NatNetReceiver {
-    fn drop(&mut self) {
-        self.shutdown();
+        self.workers.stop();
     }
 }
 
 const KEEPALIVE: Duration = Duration::from_millis(250);
+/// While holding in unicast mode, repeat NAT_CONNECT this often: a restarted Motive has forgotten
+/// its unicast clients.
+const RECONNECT: Duration = Duration::from_secs(1);
 const POLL: Duration = Duration::from_millis(10);
 
 fn receive<S: Sink<MocapEvent>>(
@@ -482,6 +477,8 @@ fn receive<S: Sink<MocapEvent>>(
     let mut buf = vec![0u8; natnet::net::MIN_DATA_BUFFER];
     let mut out = Vec::new();
     let mut last_keepalive: Option<Instant> = None;
+    let mut last_connect = Instant::now();
+    let connect = natnet::command::connect_request().ok();
     let set_timeout = match &transport {
         Transport::Data(d) => d.set_read_timeout(Some(POLL)),
         Transport::Unicast(c) => c.set_read_timeout(Some(POLL)),
@@ -496,6 +493,14 @@ fn receive<S: Sink<MocapEvent>>(
                 if last_keepalive.is_none_or(|t| t.elapsed() >= KEEPALIVE) {
                     let _ = c.send(&natnet::command::keepalive_datagram());
                     last_keepalive = Some(Instant::now());
+                }
+                if processor.is_holding()
+                    && last_connect.elapsed() >= RECONNECT
+                    && let Some(request) = &connect
+                {
+                    // The SERVERINFO reply is not a frame; the processor ignores it.
+                    let _ = c.send(request.as_bytes());
+                    last_connect = Instant::now();
                 }
                 c.recv(&mut buf)
             }
