@@ -237,7 +237,10 @@ fn positive(key: &'static str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(invalid(key, format!("must be positive and finite, got {v}")))
+        Err(invalid(
+            key,
+            format!("must be positive and finite, got {v}"),
+        ))
     }
 }
 
@@ -514,8 +517,14 @@ mod tests {
             ("[control]\nkp_n_per_m = -1.0\n", "control.kp_n_per_m"),
             ("[control]\nlaw = \"pid\"\n", "control.law"),
             ("[planner]\ndead_band = 0.7\n", "planner"),
-            ("[sources]\nparticipant = \"robot\"\n", "sources.participant"),
-            ("[participant]\nimagery_accuracy = 1.5\n", "participant.imagery_accuracy"),
+            (
+                "[sources]\nparticipant = \"robot\"\n",
+                "sources.participant",
+            ),
+            (
+                "[participant]\nimagery_accuracy = 1.5\n",
+                "participant.imagery_accuracy",
+            ),
             ("[sim]\nintegrator = \"rk4\"\n", "sim.integrator"),
         ] {
             let cfg = Config::from_layers(Some((toml, "u.toml"))).unwrap();

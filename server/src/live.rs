@@ -113,9 +113,10 @@ pub fn scene(engine: &Engine, snapshot_hz: f64, view: &wire::ViewSettings) -> wi
     wire::Scene {
         units: "m".into(),
         workspace_m: engine.workspace().polygon().to_vec(),
-        workspace_polynomial_m: softbci_core::sim::workspace::Workspace::polynomial_fpu_with_end_effector(100)
-            .polygon()
-            .to_vec(),
+        workspace_polynomial_m:
+            softbci_core::sim::workspace::Workspace::polynomial_fpu_with_end_effector(100)
+                .polygon()
+                .to_vec(),
         robot: wire::RobotGeometry {
             lpc_m: p.lpc_m,
             l_m: p.l_m,
@@ -162,7 +163,11 @@ pub fn spawn(
     let mut boot = Vec::new();
     if let Some(d) = config.decoder.clone() {
         engine
-            .handle(0.0, Event::Command(Command::LoadDecoder(Box::new(d))), &mut boot)
+            .handle(
+                0.0,
+                Event::Command(Command::LoadDecoder(Box::new(d))),
+                &mut boot,
+            )
             .map_err(LiveError::Autostart)?;
     }
     if let Some(p) = config.autostart.clone() {
@@ -179,9 +184,8 @@ pub fn spawn(
         None,
     ));
     let (state_tx, state_rx) = watch::channel(first.clone());
-    let (frames_tx, frames_rx) = watch::channel(to_json(&ServerMsg::Snapshot(Box::new(
-        (*first).clone(),
-    ))));
+    let (frames_tx, frames_rx) =
+        watch::channel(to_json(&ServerMsg::Snapshot(Box::new((*first).clone()))));
     let (markers_tx, _) = broadcast::channel(MARKER_QUEUE);
     let (req_tx, req_rx) = mpsc::channel(REQUEST_QUEUE);
     let handle = LiveHandle {
@@ -317,7 +321,9 @@ impl ControlLoop {
         while let Ok(req) = self.requests.try_recv() {
             match req {
                 Request::Engine { command, reply } => {
-                    let result = self.engine.handle(t, Event::Command(command), &mut self.out);
+                    let result = self
+                        .engine
+                        .handle(t, Event::Command(command), &mut self.out);
                     // The requester may have given up (client disconnected); nothing to do.
                     let _ = reply.send(result);
                 }

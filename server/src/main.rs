@@ -84,8 +84,8 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let shutdown = CancellationToken::new();
     tokio::spawn(cancel_on_signal(shutdown.clone()));
 
-    let (live, loop_thread) =
-        softbci_server::startup::start(&settings, shutdown.clone()).context("starting the pipeline")?;
+    let (live, loop_thread) = softbci_server::startup::start(&settings, shutdown.clone())
+        .context("starting the pipeline")?;
     let listener = tokio::net::TcpListener::bind(settings.bind)
         .await
         .with_context(|| format!("binding {}", settings.bind))?;

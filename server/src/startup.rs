@@ -38,7 +38,8 @@ pub fn demo_decoder(settings: &Settings) -> Result<TrainedDecoder, LiveError> {
             trials_per_class: trials,
             ..GrazConfig::default()
         };
-        let (rec, t_end) = simulated_calibration(&mut engine, &mut world, t, dt, kind, config, seed)?;
+        let (rec, t_end) =
+            simulated_calibration(&mut engine, &mut world, t, dt, kind, config, seed)?;
         recordings.push(rec);
         t = t_end;
     }

@@ -39,7 +39,9 @@ pub fn generate() -> Result<String, TokenError> {
 /// # Errors
 /// [`TokenError`] if a configured token is weak or none can be generated.
 pub fn resolve(configured: Option<String>) -> Result<(String, bool), TokenError> {
-    let from_env = std::env::var(TOKEN_ENV).ok().filter(|t| !t.trim().is_empty());
+    let from_env = std::env::var(TOKEN_ENV)
+        .ok()
+        .filter(|t| !t.trim().is_empty());
     match configured.or(from_env) {
         Some(t) => {
             let t = t.trim().to_owned();
@@ -68,7 +70,10 @@ mod tests {
 
     #[test]
     fn weak_configured_tokens_are_refused() {
-        assert!(matches!(resolve(Some("short".into())), Err(TokenError::Weak)));
+        assert!(matches!(
+            resolve(Some("short".into())),
+            Err(TokenError::Weak)
+        ));
         assert!(matches!(
             resolve(Some("has a space in the middle!!".into())),
             Err(TokenError::Weak)

@@ -508,7 +508,9 @@ impl StateFrame {
                 Some(GrazEvent::Beep { .. }) => (Some("beep"), None),
                 Some(GrazEvent::Cue { class, .. }) => (Some("cue"), Some(class)),
                 Some(GrazEvent::CueOff { .. }) => (Some("imagery"), p.cue.or(None)),
-                Some(GrazEvent::TrialEnd { .. }) | Some(GrazEvent::RunStart) => (Some("rest"), None),
+                Some(GrazEvent::TrialEnd { .. }) | Some(GrazEvent::RunStart) => {
+                    (Some("rest"), None)
+                }
                 Some(GrazEvent::RunEnd) | None => (None, None),
             };
             ProtocolMsg {
@@ -656,18 +658,26 @@ pub fn annotation_text(kind: &MarkerKind) -> String {
         MarkerKind::Graz { event } => event.annotation().into(),
         MarkerKind::ProtocolStarted { name } => format!("protocol/start/{name}"),
         MarkerKind::ProtocolEnded { name, completed } => {
-            format!("protocol/{}/{name}", if *completed { "end" } else { "stop" })
+            format!(
+                "protocol/{}/{name}",
+                if *completed { "end" } else { "stop" }
+            )
         }
         MarkerKind::StepStarted { index, .. } => format!("setpoint/step/{index}"),
         MarkerKind::AxisChanged { axis, .. } => format!("axis/{}", axis_name(*axis)),
         MarkerKind::EStop => "estop".into(),
         MarkerKind::Resumed => "resume".into(),
-        MarkerKind::Fault { source, .. } => format!("fault/{}", format!("{source:?}").to_lowercase()),
+        MarkerKind::Fault { source, .. } => {
+            format!("fault/{}", format!("{source:?}").to_lowercase())
+        }
         MarkerKind::GainsChanged => "impedance".into(),
         MarkerKind::PlannerChanged => "planner".into(),
-        MarkerKind::Decoder { loaded } => {
-            if *loaded { "decoder/load" } else { "decoder/unload" }.into()
+        MarkerKind::Decoder { loaded } => if *loaded {
+            "decoder/load"
+        } else {
+            "decoder/unload"
         }
+        .into(),
         MarkerKind::Hold { what, active } => format!(
             "hold/{}/{}",
             format!("{what:?}").to_lowercase(),

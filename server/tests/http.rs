@@ -32,11 +32,8 @@ impl Drop for Rig {
 }
 
 fn rig() -> Rig {
-    let cfg = Config::from_layers(Some((
-        "[sources]\nparticipant = \"label\"\n",
-        "test.toml",
-    )))
-    .unwrap();
+    let cfg =
+        Config::from_layers(Some(("[sources]\nparticipant = \"label\"\n", "test.toml"))).unwrap();
     let settings = cfg.validate().unwrap();
     let shutdown = CancellationToken::new();
     let (live, thread) = softbci_server::startup::start(&settings, shutdown.clone()).unwrap();
@@ -93,7 +90,11 @@ async fn state_and_scene_are_readable_without_a_token() {
 async fn every_mutating_endpoint_rejects_a_missing_or_wrong_token() {
     let rig = rig();
     let cases = [
-        ("PUT", "/api/impedance", r#"{"mode":"isotropic","kp_n_per_m":100,"kd_ns_per_m":1}"#),
+        (
+            "PUT",
+            "/api/impedance",
+            r#"{"mode":"isotropic","kp_n_per_m":100,"kd_ns_per_m":1}"#,
+        ),
         ("PUT", "/api/planner", r#"{"step_mm":0.3}"#),
         ("PUT", "/api/setpoint", r#"{"goal_m":[0.0,0.15]}"#),
         ("PUT", "/api/attractor", r#"{"attractor_m":[0.0,0.15]}"#),
@@ -106,7 +107,11 @@ async fn every_mutating_endpoint_rejects_a_missing_or_wrong_token() {
         let body = (!body.is_empty()).then_some(body);
         for token in [None, Some("wrong-token-0123456789")] {
             let (s, json) = call(&rig, method, path, token, body).await;
-            assert_eq!(s, StatusCode::UNAUTHORIZED, "{method} {path} with {token:?}");
+            assert_eq!(
+                s,
+                StatusCode::UNAUTHORIZED,
+                "{method} {path} with {token:?}"
+            );
             assert!(json["error"].as_str().unwrap().contains("token"));
         }
     }
@@ -140,7 +145,9 @@ async fn impedance_accepts_the_three_forms_and_rejects_invalid_values_unchanged(
         "PUT",
         "/api/impedance",
         t,
-        Some(r#"{"mode":"matrix","kp_n_per_m":[[200,10],[10,300]],"kd_ns_per_m":[[1.5,0],[0,1.5]]}"#),
+        Some(
+            r#"{"mode":"matrix","kp_n_per_m":[[200,10],[10,300]],"kd_ns_per_m":[[1.5,0],[0,1.5]]}"#,
+        ),
     )
     .await;
     assert_eq!(s, StatusCode::OK);
@@ -172,7 +179,14 @@ async fn impedance_accepts_the_three_forms_and_rejects_invalid_values_unchanged(
 async fn planner_updates_merge_and_out_of_range_values_are_422() {
     let rig = rig();
     let t = Some(TOKEN);
-    let (s, p) = call(&rig, "PUT", "/api/planner", t, Some(r#"{"dead_band":0.1,"step_mm":0.3}"#)).await;
+    let (s, p) = call(
+        &rig,
+        "PUT",
+        "/api/planner",
+        t,
+        Some(r#"{"dead_band":0.1,"step_mm":0.3}"#),
+    )
+    .await;
     assert_eq!(s, StatusCode::OK, "{p}");
     assert_eq!(p["dead_band"], 0.1);
     assert!((p["step_mm"].as_f64().unwrap() - 0.3).abs() < 1e-12);
@@ -219,7 +233,14 @@ async fn keyboard_mode_moves_the_attractor_only_when_enabled() {
     assert_eq!(s, StatusCode::CONFLICT);
     let (s, _) = call(&rig, "PUT", "/api/keyboard", t, Some(r#"{"enabled":true}"#)).await;
     assert_eq!(s, StatusCode::OK);
-    let (s, _) = call(&rig, "PUT", "/api/attractor", t, Some(r#"{"attractor_m":[0.0,0.15]}"#)).await;
+    let (s, _) = call(
+        &rig,
+        "PUT",
+        "/api/attractor",
+        t,
+        Some(r#"{"attractor_m":[0.0,0.15]}"#),
+    )
+    .await;
     assert_eq!(s, StatusCode::OK);
     tokio::time::sleep(Duration::from_millis(60)).await;
     let (_, before) = call(&rig, "GET", "/api/state", None, None).await;
@@ -241,14 +262,28 @@ async fn the_openapi_document_lists_every_route() {
     assert_eq!(s, StatusCode::OK);
     let paths = doc["paths"].as_object().unwrap();
     for p in [
-        "/api/health", "/api/state", "/api/scene", "/api/impedance", "/api/planner",
-        "/api/setpoint", "/api/attractor", "/api/keyboard", "/api/key", "/api/estop",
+        "/api/health",
+        "/api/state",
+        "/api/scene",
+        "/api/impedance",
+        "/api/planner",
+        "/api/setpoint",
+        "/api/attractor",
+        "/api/keyboard",
+        "/api/key",
+        "/api/estop",
         "/api/resume",
     ] {
-        assert!(paths.contains_key(p), "{p} missing from the OpenAPI document");
+        assert!(
+            paths.contains_key(p),
+            "{p} missing from the OpenAPI document"
+        );
     }
     assert!(doc["paths"]["/api/impedance"]["put"]["security"].is_array());
-    assert_eq!(doc["components"]["securitySchemes"]["operator"]["scheme"], "bearer");
+    assert_eq!(
+        doc["components"]["securitySchemes"]["operator"]["scheme"],
+        "bearer"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -264,7 +299,9 @@ async fn the_websocket_sends_the_scene_then_snapshots_to_many_clients() {
     ));
     let mut clients = Vec::new();
     for _ in 0..5 {
-        let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws")).await.unwrap();
+        let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
+            .await
+            .unwrap();
         clients.push(ws);
     }
     for ws in &mut clients {

@@ -18,10 +18,16 @@ async fn the_console_serves_pages_and_api_over_a_real_socket() {
     assert!(health.starts_with("HTTP/1.1 200"), "{health}");
     assert!(health.contains("\"status\":\"ok\""), "{health}");
     let index = get(rig.addr, "/").await;
-    assert!(index.starts_with("HTTP/1.1 200") && index.contains("text/html"), "{index}");
+    assert!(
+        index.starts_with("HTTP/1.1 200") && index.contains("text/html"),
+        "{index}"
+    );
     let projection = get(rig.addr, "/projection").await;
     assert!(projection.contains("<canvas"), "{projection}");
     let missing = get(rig.addr, "/no/such/page").await;
-    assert!(missing.starts_with("HTTP/1.1 404") && missing.contains("\"error\""), "{missing}");
+    assert!(
+        missing.starts_with("HTTP/1.1 404") && missing.contains("\"error\""),
+        "{missing}"
+    );
     rig.stop().await;
 }

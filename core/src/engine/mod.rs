@@ -1349,22 +1349,22 @@ impl Engine {
                 finished = run.finished();
             }
             Running::Setpoint { run, privileged } => {
-                if let Some(i) = run.step_at(t) {
-                    if p.last_step != Some(i) {
-                        p.last_step = Some(i);
-                        let sp = run.steps()[i].p_m;
-                        self.goal_m = Some(sp);
-                        if *privileged {
-                            self.planner.set_attractor(Vector2::from(sp), |q| q);
-                        }
-                        out.push(Output::Marker(Marker {
-                            t_secs: run.step_start_secs(i).unwrap_or(t),
-                            kind: MarkerKind::StepStarted {
-                                index: i,
-                                setpoint_m: sp,
-                            },
-                        }));
+                if let Some(i) = run.step_at(t)
+                    && p.last_step != Some(i)
+                {
+                    p.last_step = Some(i);
+                    let sp = run.steps()[i].p_m;
+                    self.goal_m = Some(sp);
+                    if *privileged {
+                        self.planner.set_attractor(Vector2::from(sp), |q| q);
                     }
+                    out.push(Output::Marker(Marker {
+                        t_secs: run.step_start_secs(i).unwrap_or(t),
+                        kind: MarkerKind::StepStarted {
+                            index: i,
+                            setpoint_m: sp,
+                        },
+                    }));
                 }
                 finished = run.finished(t);
             }
@@ -1726,7 +1726,7 @@ impl Engine {
             imagery: self.imagery,
             jaw: self.jaw,
             last_no_motion: self.last_no_motion,
-            control: self.control.clone(),
+            control: self.control,
             gains: *self.controller.gains(),
             planner: *self.planner.config(),
             latency: Latency {

@@ -161,7 +161,9 @@ impl EdfWriter {
                 cfg.record_duration_secs
             )));
         }
-        if cfg.annotation_bytes_per_record < 16 || !cfg.annotation_bytes_per_record.is_multiple_of(2) {
+        if cfg.annotation_bytes_per_record < 16
+            || !cfg.annotation_bytes_per_record.is_multiple_of(2)
+        {
             return Err(bad(format!(
                 "annotation bytes per record {} must be even and at least 16",
                 cfg.annotation_bytes_per_record

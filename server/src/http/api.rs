@@ -14,8 +14,8 @@ use super::error::{ApiError, ErrorBody};
 use super::extract::{ApiJson, Operator};
 use crate::live::Request;
 use crate::wire::{
-    self, Accepted, AttractorRequest, Health, ImpedanceMsg, ImpedanceRequest, KeyName,
-    KeyRequest, KeyboardRequest, PlannerMsg, PlannerRequest, SetpointRequest, StateFrame,
+    self, Accepted, AttractorRequest, Health, ImpedanceMsg, ImpedanceRequest, KeyName, KeyRequest,
+    KeyboardRequest, PlannerMsg, PlannerRequest, SetpointRequest, StateFrame,
 };
 
 impl From<EngineError> for ApiError {
@@ -36,7 +36,9 @@ pub(super) async fn command(state: &AppState, command: Command) -> Result<(), Ap
         .send(Request::Engine { command, reply })
         .await
         .map_err(|_| ApiError::Unavailable)?;
-    rx.await.map_err(|_| ApiError::Unavailable)?.map_err(ApiError::from)
+    rx.await
+        .map_err(|_| ApiError::Unavailable)?
+        .map_err(ApiError::from)
 }
 
 /// Runs `f` on the loop and returns its result.
@@ -90,7 +92,9 @@ pub(super) async fn scene(State(state): State<AppState>) -> Json<wire::Scene> {
 /// The Cartesian impedance in force.
 #[utoipa::path(get, path = "/api/impedance", tag = "control",
     responses((status = 200, body = ImpedanceMsg)))]
-pub(super) async fn get_impedance(State(state): State<AppState>) -> Result<Json<ImpedanceMsg>, ApiError> {
+pub(super) async fn get_impedance(
+    State(state): State<AppState>,
+) -> Result<Json<ImpedanceMsg>, ApiError> {
     let g = job(&state, |engine, _, _| Ok(engine.gains())).await?;
     Ok(Json(ImpedanceMsg::from(&g)))
 }
@@ -152,13 +156,18 @@ pub(super) async fn put_impedance(
 /// The attractor planner's settings.
 #[utoipa::path(get, path = "/api/planner", tag = "control",
     responses((status = 200, body = PlannerMsg)))]
-pub(super) async fn get_planner(State(state): State<AppState>) -> Result<Json<PlannerMsg>, ApiError> {
+pub(super) async fn get_planner(
+    State(state): State<AppState>,
+) -> Result<Json<PlannerMsg>, ApiError> {
     let p = job(&state, |engine, _, _| Ok(engine.planner_config())).await?;
     Ok(Json(PlannerMsg::from(&p)))
 }
 
 /// Applies a planner update to the current settings (pure: no engine access).
-pub(crate) fn merge_planner(cur: &PlannerConfig, req: &PlannerRequest) -> Result<PlannerConfig, ApiError> {
+pub(crate) fn merge_planner(
+    cur: &PlannerConfig,
+    req: &PlannerRequest,
+) -> Result<PlannerConfig, ApiError> {
     let mut p = *cur;
     if let Some(step_mm) = req.step_mm {
         p.step_m = step_mm * 1e-3;
@@ -200,7 +209,11 @@ pub(super) async fn put_planner(
     let p = job(&state, move |engine, t, out| {
         let next = merge_planner(&engine.planner_config(), &req)?;
         engine
-            .handle(t, softbci_core::engine::Event::Command(Command::SetPlanner(next)), out)
+            .handle(
+                t,
+                softbci_core::engine::Event::Command(Command::SetPlanner(next)),
+                out,
+            )
             .map_err(ApiError::from)?;
         Ok(next)
     })
@@ -271,7 +284,10 @@ pub(super) async fn post_key(
 /// Emergency stop: no more actuation, motors made safe.
 #[utoipa::path(post, path = "/api/estop", tag = "safety", security(("operator" = [])),
     responses((status = 200, body = Accepted), (status = 401, body = ErrorBody)))]
-pub(super) async fn estop(_: Operator, State(state): State<AppState>) -> Result<Json<Accepted>, ApiError> {
+pub(super) async fn estop(
+    _: Operator,
+    State(state): State<AppState>,
+) -> Result<Json<Accepted>, ApiError> {
     command(&state, Command::EStop).await?;
     Ok(Json(Accepted { ok: true }))
 }
@@ -280,7 +296,10 @@ pub(super) async fn estop(_: Operator, State(state): State<AppState>) -> Result<
 #[utoipa::path(post, path = "/api/resume", tag = "safety", security(("operator" = [])),
     responses((status = 200, body = Accepted), (status = 401, body = ErrorBody),
         (status = 409, body = ErrorBody)))]
-pub(super) async fn resume(_: Operator, State(state): State<AppState>) -> Result<Json<Accepted>, ApiError> {
+pub(super) async fn resume(
+    _: Operator,
+    State(state): State<AppState>,
+) -> Result<Json<Accepted>, ApiError> {
     command(&state, Command::Resume).await?;
     Ok(Json(Accepted { ok: true }))
 }

@@ -64,7 +64,8 @@ impl IntoResponse for ApiError {
         if status == StatusCode::UNAUTHORIZED
             && let Ok(v) = "Bearer realm=\"softbci operator\"".parse()
         {
-            resp.headers_mut().insert(axum::http::header::WWW_AUTHENTICATE, v);
+            resp.headers_mut()
+                .insert(axum::http::header::WWW_AUTHENTICATE, v);
         }
         resp
     }

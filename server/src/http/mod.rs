@@ -45,7 +45,10 @@ pub fn router(state: AppState) -> Router {
         .route("/api/health", get(api::health))
         .route("/api/state", get(api::state))
         .route("/api/scene", get(api::scene))
-        .route("/api/impedance", get(api::get_impedance).put(api::put_impedance))
+        .route(
+            "/api/impedance",
+            get(api::get_impedance).put(api::put_impedance),
+        )
         .route("/api/planner", get(api::get_planner).put(api::put_planner))
         .route("/api/setpoint", axum::routing::put(api::put_setpoint))
         .route("/api/attractor", axum::routing::put(api::put_attractor))

@@ -24,7 +24,10 @@ pub(super) async fn upgrade(ws: WebSocketUpgrade, State(state): State<AppState>)
     ws.on_upgrade(move |socket| stream(socket, state))
 }
 
-async fn send(sink: &mut futures_util::stream::SplitSink<WebSocket, Message>, text: &Arc<str>) -> bool {
+async fn send(
+    sink: &mut futures_util::stream::SplitSink<WebSocket, Message>,
+    text: &Arc<str>,
+) -> bool {
     sink.send(Message::Text(text.as_ref().into())).await.is_ok()
 }
 
