@@ -790,3 +790,100 @@ pub struct Accepted {
     /// Always true.
     pub ok: bool,
 }
+
+/// `POST /api/sessions`: start a session (a protocol with its recording).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StartSessionRequest {
+    /// `imagery_calibration`, `jaw_calibration`, `free_control`, `setpoint_regulation`,
+    /// `privileged_baseline` or `adl_task`.
+    pub kind: String,
+    /// Free text stored in the manifest (participant code, remarks).
+    pub note: Option<String>,
+    /// Calibration: trials per class (default 50).
+    pub trials_per_class: Option<usize>,
+    /// Calibration: seed of the trial order; setpoints: seed of a random sequence.
+    pub seed: Option<u64>,
+    /// Calibration: speed-up of the timeline (1 = real time; tests and demos use more).
+    pub time_scale: Option<f64>,
+    /// Setpoint runs: `paper` (the original nine, default) or `random`.
+    pub setpoints: Option<String>,
+    /// Setpoint runs: seconds per step (default 60).
+    pub step_secs: Option<f64>,
+    /// ADL: time limit, s (default 120).
+    pub duration_secs: Option<f64>,
+}
+
+/// A session as listed and reported.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct SessionInfo {
+    /// Folder name under the recordings folder (the session's id).
+    pub folder: String,
+    /// Session kind.
+    pub kind: String,
+    /// `recording`, `complete` or `incomplete` (the server stopped without closing it).
+    pub status: String,
+    /// Wall-clock start, RFC 3339 UTC.
+    pub started_utc: String,
+    /// Length, s (so far, while recording).
+    pub duration_secs: f64,
+    /// EEG samples written.
+    pub eeg_samples: u64,
+    /// Cues per class (calibration sessions).
+    pub cues: std::collections::BTreeMap<String, usize>,
+    /// Operator note.
+    pub note: Option<String>,
+}
+
+/// `POST /api/train`: train the decoder from calibration sessions.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TrainRequest {
+    /// Folders of imagery calibration sessions (any number; at least one of the two lists).
+    #[serde(default)]
+    pub imagery: Vec<String>,
+    /// Folders of jaw calibration sessions.
+    #[serde(default)]
+    pub jaw: Vec<String>,
+    /// ICA components to remove (default: those the blink rule flags).
+    pub ica_remove: Option<Vec<usize>>,
+    /// `plain` (OpenViBE-like LDA, default) or `shrinkage` (Ledoit–Wolf).
+    pub lda: Option<String>,
+}
+
+/// A training result waiting for the operator's decision.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct TrainingResult {
+    /// Id to accept it with.
+    pub training_id: String,
+    /// Whether the paper's acceptance thresholds are met (imagery ≥ 75 %, jaw ≥ 85 %, by the
+    /// OpenViBE-compatible CV the paper used) — advisory; the operator decides.
+    pub meets_paper_thresholds: bool,
+    /// The full report (both CV reports, metrics, ERD/ERS, ICA components), as
+    /// `softbci_core::decode::TrainingReport`.
+    #[schema(value_type = Object)]
+    pub report: serde_json::Value,
+}
+
+/// `POST /api/model/accept`.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AcceptModelRequest {
+    /// The training to use online.
+    pub training_id: String,
+}
+
+/// The decoder in use.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ModelInfo {
+    /// Where it came from: `demo` (trained on a simulated calibration at start), a training id.
+    pub source: String,
+    /// Imagery classifier present.
+    pub imagery: bool,
+    /// Jaw classifier present.
+    pub jaw: bool,
+    /// OpenViBE-compatible CV accuracy of the imagery classifier, if known.
+    pub imagery_cv_accuracy: Option<f64>,
+    /// Same, jaw.
+    pub jaw_cv_accuracy: Option<f64>,
+}
