@@ -804,8 +804,6 @@ pub struct StartSessionRequest {
     pub trials_per_class: Option<usize>,
     /// Calibration: seed of the trial order; setpoints: seed of a random sequence.
     pub seed: Option<u64>,
-    /// Calibration: speed-up of the timeline (1 = real time; tests and demos use more).
-    pub time_scale: Option<f64>,
     /// Setpoint runs: `paper` (the original nine, default) or `random`.
     pub setpoints: Option<String>,
     /// Setpoint runs: seconds per step (default 60).
