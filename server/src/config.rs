@@ -5,10 +5,10 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use softbci_core::bmi::{JawSwitchConfig, PlannerConfig};
 use softbci_core::control::{ControllerConfig, ImpedanceGains, LawVariant, LmSettings, LmVariant};
-use softbci_core::engine::{EngineConfig, PoseLossPolicy, Protocol};
+use softbci_core::engine::{EngineConfig, PoseLossPolicy};
 use softbci_core::sim::participant::{ConfusionModel, LabelParticipantConfig, SignalConfig};
 use softbci_core::sim::plant::{Integrator, PlantConfig};
 use softbci_core::sim::world::{ParticipantLevel, WorldConfig};
@@ -49,7 +49,7 @@ pub enum ConfigError {
 }
 
 /// Raw configuration as it appears in TOML.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
     /// `[server]`.
@@ -71,7 +71,7 @@ pub struct Config {
 }
 
 /// `[server]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ServerConfig {
     /// Listen address.
@@ -82,10 +82,12 @@ pub struct ServerConfig {
     pub token: String,
     /// Snapshot rate, Hz.
     pub snapshot_hz: f64,
+    /// Engine clock speed.
+    pub clock_speed: f64,
 }
 
 /// `[sources]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SourcesConfig {
     /// `sim` or `dynamixel`.
@@ -97,7 +99,7 @@ pub struct SourcesConfig {
 }
 
 /// `[control]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControlConfig {
     /// Hz.
@@ -117,7 +119,7 @@ pub struct ControlConfig {
 }
 
 /// `[planner]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerToml {
     /// mm.
@@ -143,7 +145,7 @@ pub struct PlannerToml {
 }
 
 /// `[sim]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
     /// Factor on the nominal damping.
@@ -155,7 +157,7 @@ pub struct SimConfig {
 }
 
 /// `[participant]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParticipantToml {
     /// Seed.
@@ -173,11 +175,15 @@ pub struct ParticipantToml {
 }
 
 /// `[session]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SessionConfig {
     /// `none` or `free_control`.
     pub autostart: String,
+    /// Record sessions.
+    pub record: bool,
+    /// Train a demo decoder at start (signal-level participant only).
+    pub demo_decoder: bool,
 }
 
 /// Validated settings the rest of the server sees.
@@ -195,8 +201,16 @@ pub struct Settings {
     pub engine: EngineConfig,
     /// The simulated world.
     pub world: WorldConfig,
-    /// Protocol at start.
-    pub autostart: Option<Protocol>,
+    /// Session at start.
+    pub autostart: Option<crate::wire::StartSessionRequest>,
+    /// Engine clock speed.
+    pub clock_speed: f64,
+    /// Record sessions.
+    pub record: bool,
+    /// Train a demo decoder at start.
+    pub demo_decoder: bool,
+    /// The effective configuration as JSON, token removed (stored in session manifests).
+    pub effective_json: serde_json::Value,
     /// Projection view.
     pub view: ViewSettings,
 }
@@ -287,6 +301,17 @@ impl Config {
                 Self::from_layers(Some((&text, &path.display().to_string())))
             }
         }
+    }
+
+    /// The configuration as JSON with the token removed.
+    pub fn effective_json(&self) -> serde_json::Value {
+        let mut copy = self.clone();
+        copy.server.token = if copy.server.token.is_empty() {
+            String::new()
+        } else {
+            "<redacted>".into()
+        };
+        serde_json::to_value(copy).unwrap_or(serde_json::Value::Null)
     }
 
     /// Validates into [`Settings`].
@@ -452,7 +477,11 @@ impl Config {
         };
         let autostart = match self.session.autostart.as_str() {
             "none" => None,
-            "free_control" => Some(Protocol::FreeControl),
+            "free_control" => Some(crate::wire::StartSessionRequest {
+                kind: "free_control".into(),
+                note: Some("started with the console".into()),
+                ..Default::default()
+            }),
             other => {
                 return Err(invalid(
                     "session.autostart",
@@ -463,7 +492,18 @@ impl Config {
         if !(self.view.half_extent_m.is_finite() && self.view.half_extent_m > 0.0) {
             return Err(invalid("view.half_extent_m", "must be positive"));
         }
+        let clock_speed = positive("server.clock_speed", self.server.clock_speed)?;
+        if !(0.01..=100.0).contains(&clock_speed) {
+            return Err(invalid("server.clock_speed", "must be in [0.01, 100]"));
+        }
+        let mut world = world;
+        // The Engine decodes exactly what the recording stores (see SimWorld).
+        world.eeg_edf_range_uv = Some(crate::record::EEG_RANGE_UV);
         Ok(Settings {
+            clock_speed,
+            record: self.session.record,
+            demo_decoder: self.session.demo_decoder,
+            effective_json: self.effective_json(),
             bind,
             recordings: self.server.recordings.clone(),
             token,

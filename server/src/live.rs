@@ -1,28 +1,53 @@
 //! The real-time driver: runs the Engine at the control rate on its own named thread, feeding it
-//! the simulated world (or, with hardware, the device threads' events) on the wall clock.
+//! the simulated world on the wall clock (optionally sped up), starting and stopping sessions and
+//! sending everything to the session recorder.
 //!
 //! Why a thread and not a tokio task: the control tick must not share a scheduler with HTTP and
 //! WebSocket work, or twenty browser tabs would show up as tick jitter. The thread sleeps to
 //! absolute deadlines; a tick that is late by more than a period skips the missed ticks (counted
 //! and shown, never bursted). Everything it publishes is latest-value (`watch`) or lossy
-//! (`broadcast`), and everything it receives is drained without waiting, so no consumer can slow
-//! it down.
+//! (`broadcast`), everything it receives is drained without waiting, and the recorder sits
+//! behind a bounded queue, so no consumer can slow it down.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use softbci_core::decode::TrainedDecoder;
+use softbci_core::dsp::Frame;
 use softbci_core::engine::{
-    Command, Engine, EngineConfig, EngineError, Event, LatencyHistogram, Output, Protocol,
+    Command, Engine, EngineConfig, EngineError, Event, LatencyHistogram, MarkerKind, Output,
+    Protocol,
 };
+use softbci_core::experiment::graz::{GrazConfig, GrazKind};
+use softbci_core::experiment::setpoint::{paper_sequence, random_sequence};
 use softbci_core::sim::world::{SimWorld, WorldConfig};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_util::sync::CancellationToken;
 
-use crate::wire::{self, LoopMsg, ServerMsg, StateFrame};
+use crate::record::{self, Manifest, RecMsg, Recorder, SessionSpec};
+use crate::wire::{self, LoopMsg, ServerMsg, SessionMsg, StartSessionRequest, StateFrame};
 
 /// Work run on the control thread between ticks, with the Engine, the current engine time and
 /// the output buffer (outputs are published like the tick's).
 pub type Job = Box<dyn FnOnce(&mut Engine, f64, &mut Vec<Output>) + Send>;
+
+/// Why a session request was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    /// A session already runs.
+    #[error("session {0} is running; stop it first")]
+    Busy(String),
+    /// No session runs.
+    #[error("no session is running")]
+    NoneRunning,
+    /// A request value is invalid.
+    #[error("{0}")]
+    Invalid(String),
+    /// The recording could not be opened.
+    #[error("cannot open the recording: {0}")]
+    Record(String),
+}
 
 /// A request to the control loop.
 pub enum Request {
@@ -35,6 +60,49 @@ pub enum Request {
         /// Where the result goes.
         reply: oneshot::Sender<Result<(), EngineError>>,
     },
+    /// Start a session: its protocol and its recording.
+    StartSession {
+        /// What to start.
+        request: StartSessionRequest,
+        /// The session's manifest as started.
+        reply: oneshot::Sender<Result<Manifest, SessionError>>,
+    },
+    /// Stop the running session.
+    StopSession {
+        /// The final manifest.
+        reply: oneshot::Sender<Result<Manifest, SessionError>>,
+    },
+    /// Use a decoder from now on (records where it came from).
+    LoadDecoder {
+        /// The model.
+        model: Box<TrainedDecoder>,
+        /// Where it came from (`demo`, a training id).
+        source: String,
+        /// OpenViBE-compatible CV accuracies (imagery, jaw), for display.
+        cv: (Option<f64>, Option<f64>),
+        /// Accepted or refused.
+        reply: oneshot::Sender<Result<(), EngineError>>,
+    },
+    /// The decoder in use.
+    Model {
+        /// Its description, if any.
+        reply: oneshot::Sender<Option<wire::ModelInfo>>,
+    },
+}
+
+impl std::fmt::Debug for Request {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Request::Job(_) => f.write_str("Request::Job"),
+            Request::Engine { command, .. } => write!(f, "Request::Engine({command:?})"),
+            Request::StartSession { request, .. } => {
+                write!(f, "Request::StartSession({request:?})")
+            }
+            Request::StopSession { .. } => f.write_str("Request::StopSession"),
+            Request::LoadDecoder { source, .. } => write!(f, "Request::LoadDecoder({source})"),
+            Request::Model { .. } => f.write_str("Request::Model"),
+        }
+    }
 }
 
 /// Settings of the live driver.
@@ -46,12 +114,20 @@ pub struct LiveConfig {
     pub world: WorldConfig,
     /// Snapshot rate to the browsers, Hz.
     pub snapshot_hz: f64,
-    /// Protocol started when the loop starts.
-    pub autostart: Option<Protocol>,
+    /// Session started when the loop starts.
+    pub autostart: Option<StartSessionRequest>,
     /// View settings sent with the scene.
     pub view: wire::ViewSettings,
-    /// A decoder to load at start.
-    pub decoder: Option<softbci_core::decode::TrainedDecoder>,
+    /// A decoder to load at start, and where it came from.
+    pub decoder: Option<(TrainedDecoder, String)>,
+    /// Engine clock speed relative to the wall clock (1 = real time).
+    pub clock_speed: f64,
+    /// Recordings folder.
+    pub recordings: PathBuf,
+    /// Record sessions.
+    pub record: bool,
+    /// Effective configuration stored in each session manifest (no token).
+    pub settings_json: serde_json::Value,
 }
 
 /// Handles to a running control loop.
@@ -69,8 +145,12 @@ pub struct LiveHandle {
     pub scene_json: Arc<str>,
     /// The scene.
     pub scene: Arc<wire::Scene>,
-    /// Engine clock origin: engine time t = (instant − origin) in seconds.
+    /// Engine clock origin: engine time t = (instant − origin) × clock_speed, in seconds.
     pub origin: Instant,
+    /// Engine clock speed.
+    pub clock_speed: f64,
+    /// Recordings folder.
+    pub recordings: PathBuf,
 }
 
 /// Why the loop could not start.
@@ -82,9 +162,12 @@ pub enum LiveError {
     /// The simulated world rejected its settings.
     #[error("simulator: {0}")]
     Sim(#[from] softbci_core::sim::SimError),
-    /// An autostart protocol was rejected.
-    #[error("autostart: {0}")]
+    /// A start-up command was rejected.
+    #[error("start-up: {0}")]
     Autostart(EngineError),
+    /// The autostart session could not start.
+    #[error("autostart session: {0}")]
+    Session(#[from] SessionError),
     /// A setting is out of range.
     #[error("{0}")]
     Invalid(String),
@@ -93,19 +176,12 @@ pub enum LiveError {
     Spawn(#[from] std::io::Error),
 }
 
-impl std::fmt::Debug for Request {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Request::Job(_) => f.write_str("Request::Job"),
-            Request::Engine { command, .. } => write!(f, "Request::Engine({command:?})"),
-        }
-    }
-}
-
 /// Capacity of the request queue (operator commands are rare; 64 is generous).
 const REQUEST_QUEUE: usize = 64;
 /// Capacity of the marker broadcast (a slow WebSocket client skips markers beyond this).
 const MARKER_QUEUE: usize = 1024;
+/// State snapshots written to `events.jsonl`, Hz.
+const RECORD_SNAPSHOT_HZ: f64 = 10.0;
 
 /// Builds the scene message for an Engine.
 pub fn scene(engine: &Engine, snapshot_hz: f64, view: &wire::ViewSettings) -> wire::Scene {
@@ -157,24 +233,24 @@ pub fn spawn(
             config.snapshot_hz
         )));
     }
-    let mut engine = Engine::new(config.engine.clone())?;
+    if !(config.clock_speed.is_finite() && (0.01..=100.0).contains(&config.clock_speed)) {
+        return Err(LiveError::Invalid(format!(
+            "clock speed must be in [0.01, 100], got {}",
+            config.clock_speed
+        )));
+    }
+    if config.record {
+        let n = record::mark_stale_sessions(&config.recordings);
+        if n > 0 {
+            tracing::warn!(
+                sessions = n,
+                "sessions left open by a previous run are marked incomplete"
+            );
+        }
+    }
+    let engine = Engine::new(config.engine.clone())?;
     let world = SimWorld::new(config.world.clone())?;
     let origin = Instant::now();
-    let mut boot = Vec::new();
-    if let Some(d) = config.decoder.clone() {
-        engine
-            .handle(
-                0.0,
-                Event::Command(Command::LoadDecoder(Box::new(d))),
-                &mut boot,
-            )
-            .map_err(LiveError::Autostart)?;
-    }
-    if let Some(p) = config.autostart.clone() {
-        engine
-            .handle(0.0, Event::Command(Command::Start(p)), &mut boot)
-            .map_err(LiveError::Autostart)?;
-    }
     let scene = Arc::new(scene(&engine, config.snapshot_hz, &config.view));
     let scene_json = to_json(&ServerMsg::Scene((*scene).clone()));
     let first = Arc::new(StateFrame::from_snapshot(
@@ -196,8 +272,12 @@ pub fn spawn(
         scene_json,
         scene,
         origin,
+        clock_speed: config.clock_speed,
+        recordings: config.recordings.clone(),
     };
     let rate_hz = config.engine.control_rate_hz;
+    let wall_period = Duration::try_from_secs_f64(1.0 / (rate_hz * config.clock_speed))
+        .map_err(|e| LiveError::Invalid(format!("control rate {rate_hz} Hz: {e}")))?;
     let mut lp = ControlLoop {
         engine,
         world,
@@ -206,13 +286,27 @@ pub fn spawn(
         frames_tx,
         markers_tx,
         origin,
-        period: Duration::try_from_secs_f64(1.0 / rate_hz)
-            .map_err(|e| LiveError::Invalid(format!("control rate {rate_hz} Hz: {e}")))?,
-        snapshot_period_secs: 1.0 / config.snapshot_hz,
+        clock_speed: config.clock_speed,
+        period: wall_period,
+        snapshot_period_secs: config.clock_speed / config.snapshot_hz,
         stats: LoopStats::new(rate_hz),
         out: Vec::with_capacity(256),
+        eeg: Vec::with_capacity(64),
+        session: None,
+        model: None,
+        config,
+        last_record_snapshot: f64::NEG_INFINITY,
+        pending_stop: None,
     };
+    let mut boot = Vec::new();
+    if let Some((d, source)) = lp.config.decoder.clone() {
+        lp.load_decoder(0.0, Box::new(d), source, (None, None), &mut boot)
+            .map_err(LiveError::Autostart)?;
+    }
     lp.publish_outputs(&boot);
+    if let Some(req) = lp.config.autostart.clone() {
+        lp.start_session(0.0, req)?;
+    }
     let join = std::thread::Builder::new()
         .name("engine-loop".into())
         .spawn(move || lp.run(&shutdown))?;
@@ -238,7 +332,7 @@ impl LoopStats {
         }
     }
 
-    fn msg(&self) -> LoopMsg {
+    fn msg(&self, recorder_dropped: u64) -> LoopMsg {
         let j = self.jitter.summary();
         LoopMsg {
             rate_hz: self.rate_hz,
@@ -247,9 +341,16 @@ impl LoopStats {
             jitter_p99_ms: j.p99_secs * 1e3,
             jitter_max_ms: j.max_secs * 1e3,
             compute_p99_ms: self.compute.summary().p99_secs * 1e3,
-            recorder_dropped: 0,
+            recorder_dropped,
         }
     }
+}
+
+struct ActiveSession {
+    recorder: Option<Recorder>,
+    kind: String,
+    protocol: String,
+    manifest: Manifest,
 }
 
 struct ControlLoop {
@@ -260,21 +361,33 @@ struct ControlLoop {
     frames_tx: watch::Sender<Arc<str>>,
     markers_tx: broadcast::Sender<Arc<str>>,
     origin: Instant,
+    clock_speed: f64,
     period: Duration,
     snapshot_period_secs: f64,
     stats: LoopStats,
     out: Vec<Output>,
+    eeg: Vec<(f64, Frame)>,
+    session: Option<ActiveSession>,
+    model: Option<wire::ModelInfo>,
+    config: LiveConfig,
+    last_record_snapshot: f64,
+    /// A stop request waiting for this tick's outputs to be recorded.
+    pending_stop: Option<oneshot::Sender<Result<Manifest, SessionError>>>,
 }
 
 impl ControlLoop {
     fn now_secs(&self) -> f64 {
-        self.origin.elapsed().as_secs_f64()
+        self.origin.elapsed().as_secs_f64() * self.clock_speed
     }
 
     fn run(&mut self, shutdown: &CancellationToken) {
         let mut deadline = Instant::now();
         let mut last_snapshot = f64::NEG_INFINITY;
-        tracing::info!(rate_hz = self.stats.rate_hz, "control loop started");
+        tracing::info!(
+            rate_hz = self.stats.rate_hz,
+            clock_speed = self.clock_speed,
+            "control loop started"
+        );
         while !shutdown.is_cancelled() {
             let now = Instant::now();
             if now < deadline {
@@ -284,17 +397,20 @@ impl ControlLoop {
             let late = woke.saturating_duration_since(deadline);
             self.stats.jitter.record(late.as_secs_f64());
             // Skip (never burst) the ticks we slept through.
-            let periods_late = (late.as_nanos() / self.period.as_nanos().max(1)) as u64;
+            let periods_late = (late.as_nanos() / self.period.as_nanos().max(1)) as u32;
             if periods_late > 0 {
-                self.stats.missed += periods_late;
-                deadline += self.period * periods_late as u32;
+                self.stats.missed += u64::from(periods_late);
+                deadline += self.period * periods_late;
             }
             deadline += self.period;
 
             let t = self.now_secs();
             self.out.clear();
             self.drain_requests(t);
-            if let Err(e) = self.world.step(&mut self.engine, t, &mut self.out, None) {
+            self.eeg.clear();
+            let record_eeg = self.session.as_ref().is_some_and(|s| s.recorder.is_some());
+            let eeg = record_eeg.then_some(&mut self.eeg);
+            if let Err(e) = self.world.step(&mut self.engine, t, &mut self.out, eeg) {
                 tracing::error!(error = %e, "simulated robot failed; e-stopping");
                 let _ = self
                     .engine
@@ -304,11 +420,21 @@ impl ControlLoop {
             self.stats.compute.record(woke.elapsed().as_secs_f64());
             let out = std::mem::take(&mut self.out);
             self.publish_outputs(&out);
+            self.record(t, &out);
             self.out = out;
+            if let Some(reply) = self.pending_stop.take() {
+                let m = self.close_session(t, true);
+                let _ = reply.send(m.ok_or(SessionError::NoneRunning));
+            }
             if t - last_snapshot >= self.snapshot_period_secs - 1e-4 {
                 last_snapshot = t;
                 self.publish_snapshot();
             }
+        }
+        let t = self.now_secs();
+        if self.session.is_some() {
+            // Shutdown ends the session; it did not run to its end.
+            self.close_session(t, false);
         }
         tracing::info!(
             ticks = self.stats.ticks,
@@ -321,13 +447,304 @@ impl ControlLoop {
         while let Ok(req) = self.requests.try_recv() {
             match req {
                 Request::Engine { command, reply } => {
-                    let result = self
-                        .engine
-                        .handle(t, Event::Command(command), &mut self.out);
+                    let mut out = std::mem::take(&mut self.out);
+                    let result = self.engine.handle(t, Event::Command(command), &mut out);
+                    self.out = out;
                     // The requester may have given up (client disconnected); nothing to do.
                     let _ = reply.send(result);
                 }
                 Request::Job(job) => job(&mut self.engine, t, &mut self.out),
+                Request::StartSession { request, reply } => {
+                    let _ = reply.send(self.start_session(t, request));
+                }
+                Request::StopSession { reply } => {
+                    if self.session.is_none() || self.pending_stop.is_some() {
+                        let _ = reply.send(Err(SessionError::NoneRunning));
+                        continue;
+                    }
+                    if self.engine.protocol_running() {
+                        let mut out = std::mem::take(&mut self.out);
+                        let _ = self
+                            .engine
+                            .handle(t, Event::Command(Command::Stop), &mut out);
+                        self.out = out;
+                    }
+                    // Closed after this tick's outputs (the protocol's end marker) are recorded.
+                    self.pending_stop = Some(reply);
+                }
+                Request::LoadDecoder {
+                    model,
+                    source,
+                    cv,
+                    reply,
+                } => {
+                    let mut out = std::mem::take(&mut self.out);
+                    let result = self.load_decoder(t, model, source, cv, &mut out);
+                    self.out = out;
+                    let _ = reply.send(result);
+                }
+                Request::Model { reply } => {
+                    let _ = reply.send(self.model.clone());
+                }
+            }
+        }
+    }
+
+    fn load_decoder(
+        &mut self,
+        t: f64,
+        model: Box<TrainedDecoder>,
+        source: String,
+        cv: (Option<f64>, Option<f64>),
+        out: &mut Vec<Output>,
+    ) -> Result<(), EngineError> {
+        let info = wire::ModelInfo {
+            source,
+            imagery: model.imagery.is_some(),
+            jaw: model.jaw.is_some(),
+            imagery_cv_accuracy: cv.0,
+            jaw_cv_accuracy: cv.1,
+        };
+        self.engine
+            .handle(t, Event::Command(Command::LoadDecoder(model)), out)?;
+        self.model = Some(info);
+        Ok(())
+    }
+
+    fn protocol_for(&self, req: &StartSessionRequest) -> Result<Protocol, SessionError> {
+        let seed = req.seed.unwrap_or(1);
+        let bad = |m: String| SessionError::Invalid(m);
+        let graz = |kind| -> Result<Protocol, SessionError> {
+            let config = GrazConfig {
+                trials_per_class: req.trials_per_class.unwrap_or(50),
+                ..GrazConfig::default()
+            };
+            config.validate().map_err(|e| bad(e.to_string()))?;
+            Ok(Protocol::Calibration {
+                graz: kind,
+                config,
+                seed,
+            })
+        };
+        let step_secs = req.step_secs.unwrap_or(60.0);
+        if !(step_secs.is_finite() && (1.0..=3600.0).contains(&step_secs)) {
+            return Err(bad(format!(
+                "step_secs must be in [1, 3600], got {step_secs}"
+            )));
+        }
+        let steps = || -> Result<Vec<_>, SessionError> {
+            match req.setpoints.as_deref().unwrap_or("paper") {
+                "paper" => Ok(paper_sequence(step_secs)),
+                "random" => {
+                    let params = &self.engine.config().params;
+                    let model = self.engine.model();
+                    let phi_max = params.phi_max_rad[0];
+                    Ok(random_sequence(seed, 9, step_secs, phi_max, 0.6, |phi| {
+                        softbci_core::sim::steady::solve_static(
+                            model,
+                            &softbci_core::model::Vec2::from(phi),
+                            &softbci_core::sim::steady::StaticOptions::default(),
+                        )
+                        .ok()
+                        .map(|s| [s.pose.x_m, s.pose.y_m])
+                    }))
+                }
+                other => Err(bad(format!(
+                    "setpoints: use \"paper\" or \"random\", got {other:?}"
+                ))),
+            }
+        };
+        match req.kind.as_str() {
+            "imagery_calibration" => graz(GrazKind::Imagery),
+            "jaw_calibration" => graz(GrazKind::Jaw),
+            "free_control" => Ok(Protocol::FreeControl),
+            "setpoint_regulation" => Ok(Protocol::Setpoint {
+                steps: steps()?,
+                privileged: false,
+            }),
+            "privileged_baseline" => Ok(Protocol::Setpoint {
+                steps: steps()?,
+                privileged: true,
+            }),
+            "adl_task" => {
+                let duration_secs = req.duration_secs.unwrap_or(120.0);
+                if !(duration_secs.is_finite() && duration_secs > 0.0) {
+                    return Err(bad(format!(
+                        "duration_secs must be positive, got {duration_secs}"
+                    )));
+                }
+                Ok(Protocol::Adl {
+                    target_m: ADL_TARGET_M,
+                    gains: softbci_core::control::ImpedanceGains::paper_adl(),
+                    duration_secs,
+                })
+            }
+            other => Err(bad(format!(
+                "unknown session kind {other:?}: use imagery_calibration, jaw_calibration, \
+                 free_control, setpoint_regulation, privileged_baseline or adl_task"
+            ))),
+        }
+    }
+
+    fn start_session(
+        &mut self,
+        t: f64,
+        req: StartSessionRequest,
+    ) -> Result<Manifest, SessionError> {
+        if let Some(s) = &self.session {
+            return Err(SessionError::Busy(s.manifest.folder.clone()));
+        }
+        let protocol = self.protocol_for(&req)?;
+        let protocol_name = protocol.name().to_owned();
+        let model_json = self
+            .engine
+            .decoder_model()
+            .and_then(|m| serde_json::to_string_pretty(m).ok());
+        let spec = SessionSpec {
+            kind: req.kind.clone(),
+            note: req.note.clone(),
+            settings: serde_json::json!({
+                "request": req,
+                "config": self.config.settings_json,
+                "participant_seed": self.config.world.seed,
+                "clock_speed": self.clock_speed,
+            }),
+            eeg_rate_hz: softbci_core::sim::participant::EEG_RATE_HZ,
+            model_json,
+        };
+        let recorder = if self.config.record {
+            Some(
+                Recorder::start(&self.config.recordings, spec, t)
+                    .map_err(|e| SessionError::Record(e.to_string()))?,
+            )
+        } else {
+            None
+        };
+        let mut out = Vec::new();
+        // The recording's first EEG sample is the decoder's first: replays match bit for bit.
+        let _ = self
+            .engine
+            .handle(t, Event::Command(Command::RestartDecoder), &mut out);
+        if let Err(e) = self
+            .engine
+            .handle(t, Event::Command(Command::Start(protocol)), &mut out)
+        {
+            if let Some(r) = recorder {
+                r.close(false);
+            }
+            return Err(SessionError::Invalid(e.to_string()));
+        }
+        let folder = recorder.as_ref().map_or_else(String::new, Recorder::name);
+        let manifest = recorder
+            .as_ref()
+            .and_then(|r| Manifest::read(r.folder()).ok())
+            .unwrap_or_else(|| placeholder_manifest(&folder, &req.kind));
+        self.session = Some(ActiveSession {
+            recorder,
+            kind: req.kind,
+            protocol: protocol_name,
+            manifest: manifest.clone(),
+        });
+        // Published and recorded with this tick's outputs.
+        self.out.extend(out);
+        tracing::info!(folder = %folder, "session started");
+        Ok(manifest)
+    }
+
+    fn close_session(&mut self, t: f64, complete: bool) -> Option<Manifest> {
+        let session = self.session.take()?;
+        let manifest = match session.recorder {
+            Some(mut r) => {
+                r.send(RecMsg::Line(serde_json::json!({
+                    "type": "session_end", "t_secs": t, "complete": complete,
+                })));
+                r.close(complete)
+            }
+            None => Some(session.manifest),
+        };
+        if let Some(m) = &manifest {
+            tracing::info!(folder = %m.folder, status = %m.status, "session closed");
+        }
+        manifest
+    }
+
+    fn record(&mut self, t: f64, outputs: &[Output]) {
+        let Some(session) = self.session.as_mut() else {
+            return;
+        };
+        let mut ended = false;
+        if let Some(r) = session.recorder.as_mut() {
+            if let (Some((t_first, _)), false) = (self.eeg.first(), self.eeg.is_empty()) {
+                r.send(RecMsg::Eeg {
+                    t_secs: t,
+                    t_first_secs: *t_first,
+                    frames: self.eeg.iter().map(|(_, f)| *f).collect(),
+                });
+            }
+            for o in outputs {
+                match o {
+                    Output::Marker(m) => {
+                        let msg = wire::MarkerMsg::from(m);
+                        let line = serde_json::json!({
+                            "type": "marker", "t_secs": m.t_secs, "kind": msg.kind,
+                            "text": msg.text, "detail": msg.detail,
+                        });
+                        r.send(RecMsg::Annotation {
+                            t_secs: m.t_secs,
+                            text: msg.text,
+                            line,
+                        });
+                    }
+                    Output::Labels {
+                        t_secs,
+                        t_window_end_secs,
+                        pair,
+                        source,
+                    } => r.send(RecMsg::Line(serde_json::json!({
+                        "type": "labels", "t_secs": t_secs, "t_window_end_secs": t_window_end_secs,
+                        "imagery": matches!(pair.imagery, softbci_core::bmi::ImageryClass::Imagery),
+                        "imagery_probability": pair.imagery_probability,
+                        "clench": pair.clench, "jaw_probability": pair.jaw_probability,
+                        "source": format!("{source:?}").to_lowercase(),
+                    }))),
+                    Output::Actuation { t_secs, phi_rad } => {
+                        r.send(RecMsg::Line(serde_json::json!({
+                            "type": "actuation", "t_secs": t_secs, "phi_rad": phi_rad,
+                        })))
+                    }
+                    Output::MakeSafe { t_secs, reason } => {
+                        r.send(RecMsg::Line(serde_json::json!({
+                            "type": "make_safe", "t_secs": t_secs, "reason": format!("{reason:?}"),
+                        })))
+                    }
+                }
+            }
+            if t - self.last_record_snapshot >= 1.0 / RECORD_SNAPSHOT_HZ {
+                self.last_record_snapshot = t;
+                let s = self.engine.snapshot();
+                r.send(RecMsg::Line(serde_json::json!({
+                    "type": "state", "t_secs": t, "mode": wire::ModeMsg::from(&s.mode),
+                    "q": s.q, "q_dot": s.q_dot,
+                    "ee_m": s.ee.map(|p| [p.x_m, p.y_m, p.theta_rad]),
+                    "attractor_m": s.attractor_m, "goal_m": s.goal_m,
+                    "axis": format!("{:?}", s.axis).to_lowercase(),
+                    "phi_cmd_rad": s.phi_cmd_rad, "phi_unsat_rad": s.phi_unsat_rad,
+                })));
+            }
+        }
+        for o in outputs {
+            if let Output::Marker(m) = o
+                && let MarkerKind::ProtocolEnded { name, .. } = &m.kind
+                && *name == session.protocol
+            {
+                ended = true;
+            }
+        }
+        if ended {
+            // The protocol ran to its end (or was stopped): the session is over.
+            let m = self.close_session(t, true);
+            if let Some(reply) = self.pending_stop.take() {
+                let _ = reply.send(m.ok_or(SessionError::NoneRunning));
             }
         }
     }
@@ -342,15 +759,61 @@ impl ControlLoop {
         }
     }
 
+    fn session_msg(&self) -> Option<SessionMsg> {
+        self.session.as_ref().map(|s| SessionMsg {
+            folder: s.manifest.folder.clone(),
+            kind: s.kind.clone(),
+            started_secs: s.manifest.t0_engine_secs,
+            eeg_samples: s.recorder.as_ref().map_or(0, Recorder::eeg_samples),
+        })
+    }
+
     fn publish_snapshot(&self) {
+        let dropped = self
+            .session
+            .as_ref()
+            .and_then(|s| s.recorder.as_ref())
+            .map_or(0, Recorder::dropped);
         let frame = StateFrame::from_snapshot(
             &self.engine.snapshot(),
             self.engine.model(),
-            self.stats.msg(),
-            None,
+            self.stats.msg(dropped),
+            self.session_msg(),
         );
         let json = to_json(&ServerMsg::Snapshot(Box::new(frame.clone())));
         self.state_tx.send_replace(Arc::new(frame));
         self.frames_tx.send_replace(json);
+    }
+}
+
+/// Where the ADL push button is (base frame, m): right of centre near the workspace's lower
+/// edge, reachable with the paper's anisotropic stiffness.
+pub const ADL_TARGET_M: [f64; 2] = [-0.02, 0.146];
+
+fn placeholder_manifest(folder: &str, kind: &str) -> Manifest {
+    Manifest {
+        format: "softbci-session".into(),
+        version: 1,
+        folder: folder.into(),
+        kind: kind.into(),
+        status: "not_recorded".into(),
+        started_utc: record::UtcTime::now().rfc3339(),
+        ended_utc: None,
+        t0_engine_secs: 0.0,
+        duration_secs: 0.0,
+        note: None,
+        softbci_version: env!("CARGO_PKG_VERSION").into(),
+        settings: serde_json::Value::Null,
+        eeg: record::EegInfo {
+            file: String::new(),
+            rate_hz: 0.0,
+            derivations: Vec::new(),
+            samples: 0,
+            range_uv: 0.0,
+        },
+        cues: Default::default(),
+        dropped_messages: 0,
+        padded_samples: 0,
+        model_file: None,
     }
 }

@@ -23,6 +23,8 @@ enum Command {
     Serve(ServeArgs),
     /// Train and cross-validate the decoder over EDF/EDF+ recordings, one subject per folder.
     Evaluate(Box<softbci_server::evaluate::EvaluateArgs>),
+    /// Replay a recorded session through the Engine and compare its labels with the live run.
+    Replay(softbci_server::replay::ReplayArgs),
 }
 
 #[derive(Debug, Default, clap::Args)]
@@ -52,6 +54,7 @@ async fn main() -> anyhow::Result<()> {
     match cli.command.unwrap_or(Command::Serve(ServeArgs::default())) {
         Command::Serve(args) => serve(args).await,
         Command::Evaluate(args) => softbci_server::evaluate::run(*args),
+        Command::Replay(args) => softbci_server::replay::run(args),
     }
 }
 
@@ -100,6 +103,7 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let state = softbci_server::http::AppState {
         token: token.into(),
         live,
+        trainings: Default::default(),
     };
     let served = softbci_server::http::serve(listener, state, shutdown.clone()).await;
     shutdown.cancel();

@@ -56,9 +56,9 @@ pub fn start(
     settings: &Settings,
     shutdown: CancellationToken,
 ) -> Result<(LiveHandle, std::thread::JoinHandle<()>), LiveError> {
-    let decoder = if settings.world.level == ParticipantLevel::Signal {
+    let decoder = if settings.world.level == ParticipantLevel::Signal && settings.demo_decoder {
         tracing::info!("training a demo decoder on a simulated calibration");
-        Some(demo_decoder(settings)?)
+        Some((demo_decoder(settings)?, "demo".to_owned()))
     } else {
         None
     };
@@ -70,6 +70,10 @@ pub fn start(
             autostart: settings.autostart.clone(),
             view: settings.view.clone(),
             decoder,
+            clock_speed: settings.clock_speed,
+            recordings: settings.recordings.clone(),
+            record: settings.record,
+            settings_json: settings.effective_json.clone(),
         },
         shutdown,
     )

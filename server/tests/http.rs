@@ -41,6 +41,7 @@ fn rig() -> Rig {
         state: AppState {
             token: TOKEN.into(),
             live,
+            trainings: Default::default(),
         },
         shutdown,
         thread: Some(thread),

@@ -18,12 +18,16 @@ pub fn shared_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"))
 }
 
+static NEXT_RIG: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
 /// A console serving on 127.0.0.1 on a free port.
 pub struct Console {
     /// Where it listens.
     pub addr: SocketAddr,
     /// Its state (token, loop handles).
     pub state: AppState,
+    /// Its recordings folder (a fresh temporary folder).
+    pub recordings: PathBuf,
     shutdown: CancellationToken,
     server: tokio::task::JoinHandle<std::io::Result<()>>,
     loop_thread: Option<std::thread::JoinHandle<()>>,
@@ -35,10 +39,18 @@ impl Console {
     /// # Panics
     /// If the configuration is invalid or the port cannot be bound (a test failure).
     pub async fn start(overlay: &str) -> Self {
-        let settings = Config::from_layers(Some((overlay, "e2e.toml")))
+        let mut settings = Config::from_layers(Some((overlay, "e2e.toml")))
             .expect("e2e config parses")
             .validate()
             .expect("e2e config validates");
+        // Every console records into its own fresh folder.
+        let recordings = std::env::temp_dir().join(format!(
+            "softbci-e2e-{}-{}",
+            std::process::id(),
+            NEXT_RIG.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&recordings);
+        settings.recordings = recordings.clone();
         let shutdown = CancellationToken::new();
         let (live, loop_thread) =
             softbci_server::startup::start(&settings, shutdown.clone()).expect("pipeline starts");
@@ -49,6 +61,7 @@ impl Console {
         let state = AppState {
             token: TOKEN.into(),
             live,
+            trainings: Default::default(),
         };
         let server = tokio::spawn(softbci_server::http::serve(
             listener,
@@ -58,6 +71,7 @@ impl Console {
         Self {
             addr,
             state,
+            recordings,
             shutdown,
             server,
             loop_thread: Some(loop_thread),

@@ -225,6 +225,9 @@ pub enum Command {
     LoadDecoder(Box<TrainedDecoder>),
     /// Stop decoding the EEG.
     UnloadDecoder,
+    /// Restart the decoder from a clean state (filters, windows, sample clock), as at the start
+    /// of a session: a recording that starts here replays to exactly the same labels.
+    RestartDecoder,
 }
 
 /// Which device reports a fault.
@@ -765,6 +768,7 @@ pub struct Engine {
     planner: AttractorPlanner,
     workspace: Workspace,
     decoder: Option<StreamingDecoder>,
+    decoder_model: Option<Box<TrainedDecoder>>,
     windows: Vec<DecodedWindow>,
     quality: SignalQuality,
     protocol: Option<ActiveProtocol>,
@@ -866,6 +870,7 @@ impl Engine {
             planner,
             workspace,
             decoder: None,
+            decoder_model: None,
             windows: Vec::with_capacity(64),
             quality,
             protocol: None,
@@ -938,6 +943,11 @@ impl Engine {
             self.mode,
             Mode::EStopped | Mode::Faulted { .. } | Mode::PoseLost { safe: true }
         )
+    }
+
+    /// The decoder model in use, if any.
+    pub fn decoder_model(&self) -> Option<&TrainedDecoder> {
+        self.decoder_model.as_deref()
     }
 
     /// Whether a protocol is running.
@@ -1603,10 +1613,20 @@ impl Engine {
                     .map_err(|e| EngineError::Invalid(format!("decoder: {e}")))?;
                 self.eeg_period_secs = 1.0 / d.fs_hz();
                 self.decoder = Some(d);
+                self.decoder_model = Some(model);
                 out.push(marker(t, MarkerKind::Decoder { loaded: true }));
+            }
+            Command::RestartDecoder => {
+                if let Some(model) = &self.decoder_model {
+                    self.decoder = Some(
+                        StreamingDecoder::new(model)
+                            .map_err(|e| EngineError::Invalid(format!("decoder: {e}")))?,
+                    );
+                }
             }
             Command::UnloadDecoder => {
                 self.decoder = None;
+                self.decoder_model = None;
                 out.push(marker(t, MarkerKind::Decoder { loaded: false }));
             }
         }

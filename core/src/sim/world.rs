@@ -51,6 +51,11 @@ pub struct WorldConfig {
     pub label_period_secs: f64,
     /// Reaction time to a calibration cue, s.
     pub cue_reaction_secs: f64,
+    /// Quantize the synthetic EEG as a 16-bit EDF signal with this symmetric physical range, µV
+    /// (None: keep full precision). The live console sets it to the recorder's range so the
+    /// Engine decodes exactly the values the recording stores, and a replay of the recording
+    /// reproduces the live labels bit for bit.
+    pub eeg_edf_range_uv: Option<f64>,
 }
 
 impl Default for WorldConfig {
@@ -64,6 +69,7 @@ impl Default for WorldConfig {
             seed: 0,
             label_period_secs: 7.0 / 125.0,
             cue_reaction_secs: 0.3,
+            eeg_edf_range_uv: None,
         }
     }
 }
@@ -248,7 +254,12 @@ impl SimWorld {
                 self.eeg.clear();
                 let t_first = self.next_sample_t;
                 while self.next_sample_t <= t_secs + 1e-12 {
-                    let f = p.sample();
+                    let mut f = p.sample();
+                    if let Some(range) = self.config.eeg_edf_range_uv {
+                        for v in &mut f {
+                            *v = quantize_edf_uv(*v, range);
+                        }
+                    }
                     if let Some(buf) = eeg_out.as_deref_mut() {
                         buf.push((self.next_sample_t, f));
                     }
@@ -314,6 +325,19 @@ impl SimWorld {
             CueClass::Rest
         })
     }
+}
+
+/// The value a 16-bit EDF signal with physical range ±`range_uv` stores for `x_uv`: the
+/// nearest of its 65536 levels, clipped to the range (the same arithmetic as the EDF reader's
+/// digital → physical map, so writing and reading back gives exactly this value).
+pub fn quantize_edf_uv(x_uv: f64, range_uv: f64) -> f64 {
+    let (dmin, dmax) = (f64::from(i16::MIN), f64::from(i16::MAX));
+    let (pmin, pmax) = (-range_uv, range_uv);
+    let x = if x_uv.is_nan() { 0.0 } else { x_uv };
+    let d = ((x - pmin) * ((dmax - dmin) / (pmax - pmin)) + dmin)
+        .round()
+        .clamp(dmin, dmax);
+    (d - dmin) * (pmax - pmin) / (dmax - dmin) + pmin
 }
 
 fn vec3(v: &Vec3) -> [f64; 3] {

@@ -303,3 +303,219 @@ pub(super) async fn resume(
     command(&state, Command::Resume).await?;
     Ok(Json(Accepted { ok: true }))
 }
+
+fn session_info(m: &crate::record::Manifest) -> wire::SessionInfo {
+    wire::SessionInfo {
+        folder: m.folder.clone(),
+        kind: m.kind.clone(),
+        status: m.status.clone(),
+        started_utc: m.started_utc.clone(),
+        duration_secs: m.duration_secs,
+        eeg_samples: m.eeg.samples,
+        cues: m.cues.clone(),
+        note: m.note.clone(),
+    }
+}
+
+impl From<crate::live::SessionError> for ApiError {
+    fn from(e: crate::live::SessionError) -> Self {
+        use crate::live::SessionError as S;
+        match e {
+            S::Busy(_) | S::NoneRunning => ApiError::Conflict(e.to_string()),
+            S::Invalid(m) => ApiError::Invalid(m),
+            S::Record(m) => ApiError::Invalid(m),
+        }
+    }
+}
+
+/// Starts a session: its protocol and its recording.
+#[utoipa::path(post, path = "/api/sessions", tag = "sessions", request_body = wire::StartSessionRequest,
+    security(("operator" = [])),
+    responses((status = 201, body = wire::SessionInfo), (status = 401, body = ErrorBody),
+        (status = 409, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub(super) async fn start_session(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<wire::StartSessionRequest>,
+) -> Result<(axum::http::StatusCode, Json<wire::SessionInfo>), ApiError> {
+    let (reply, rx) = oneshot::channel();
+    state
+        .live
+        .requests
+        .send(Request::StartSession {
+            request: req,
+            reply,
+        })
+        .await
+        .map_err(|_| ApiError::Unavailable)?;
+    let m = rx.await.map_err(|_| ApiError::Unavailable)??;
+    Ok((axum::http::StatusCode::CREATED, Json(session_info(&m))))
+}
+
+/// Stops the running session.
+#[utoipa::path(post, path = "/api/sessions/stop", tag = "sessions", security(("operator" = [])),
+    responses((status = 200, body = wire::SessionInfo), (status = 401, body = ErrorBody),
+        (status = 409, body = ErrorBody)))]
+pub(super) async fn stop_session(
+    _: Operator,
+    State(state): State<AppState>,
+) -> Result<Json<wire::SessionInfo>, ApiError> {
+    let (reply, rx) = oneshot::channel();
+    state
+        .live
+        .requests
+        .send(Request::StopSession { reply })
+        .await
+        .map_err(|_| ApiError::Unavailable)?;
+    let m = rx.await.map_err(|_| ApiError::Unavailable)??;
+    Ok(Json(session_info(&m)))
+}
+
+fn active_folder(state: &AppState) -> Option<String> {
+    state
+        .live
+        .state
+        .borrow()
+        .session
+        .as_ref()
+        .map(|s| s.folder.clone())
+}
+
+/// Every recorded session, newest first.
+#[utoipa::path(get, path = "/api/sessions", tag = "sessions",
+    responses((status = 200, body = Vec<wire::SessionInfo>)))]
+pub(super) async fn list_sessions(State(state): State<AppState>) -> Json<Vec<wire::SessionInfo>> {
+    let root = state.live.recordings.clone();
+    let active = active_folder(&state);
+    let list =
+        tokio::task::spawn_blocking(move || crate::record::list_sessions(&root, active.as_deref()))
+            .await
+            .unwrap_or_default();
+    Json(list.iter().map(session_info).collect())
+}
+
+/// One session.
+#[utoipa::path(get, path = "/api/sessions/{folder}", tag = "sessions",
+    params(("folder" = String, Path, description = "session folder name")),
+    responses((status = 200, body = wire::SessionInfo), (status = 404, body = ErrorBody)))]
+pub(super) async fn get_session(
+    State(state): State<AppState>,
+    axum::extract::Path(folder): axum::extract::Path<String>,
+) -> Result<Json<wire::SessionInfo>, ApiError> {
+    let active = active_folder(&state);
+    let root = state.live.recordings.clone();
+    let list =
+        tokio::task::spawn_blocking(move || crate::record::list_sessions(&root, active.as_deref()))
+            .await
+            .unwrap_or_default();
+    list.iter()
+        .find(|m| m.folder == folder)
+        .map(|m| Json(session_info(m)))
+        .ok_or_else(|| ApiError::NotFound(format!("no session {folder:?}")))
+}
+
+fn training_result(
+    id: String,
+    t: &crate::training::Trained,
+) -> Result<wire::TrainingResult, ApiError> {
+    Ok(wire::TrainingResult {
+        training_id: id,
+        meets_paper_thresholds: t.meets_paper_thresholds,
+        report: serde_json::to_value(&t.report)
+            .map_err(|e| ApiError::Invalid(format!("report: {e}")))?,
+    })
+}
+
+/// Trains the decoder from calibration sessions; the result waits for acceptance.
+#[utoipa::path(post, path = "/api/train", tag = "training", request_body = wire::TrainRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = wire::TrainingResult), (status = 401, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+pub(super) async fn train(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<wire::TrainRequest>,
+) -> Result<Json<wire::TrainingResult>, ApiError> {
+    let root = state.live.recordings.clone();
+    let trained = tokio::task::spawn_blocking(move || crate::training::train(&root, &req))
+        .await
+        .map_err(|_| ApiError::Unavailable)?
+        .map_err(|e| ApiError::Invalid(e.to_string()))?;
+    let id = state.trainings.insert(trained.clone());
+    Ok(Json(training_result(id, &trained)?))
+}
+
+/// A training result.
+#[utoipa::path(get, path = "/api/train/{id}", tag = "training",
+    params(("id" = String, Path, description = "training id")),
+    responses((status = 200, body = wire::TrainingResult), (status = 404, body = ErrorBody)))]
+pub(super) async fn get_training(
+    State(state): State<AppState>,
+    axum::extract::Path(id): axum::extract::Path<String>,
+) -> Result<Json<wire::TrainingResult>, ApiError> {
+    let t = state
+        .trainings
+        .get(&id)
+        .ok_or_else(|| ApiError::NotFound(format!("no training {id:?}")))?;
+    Ok(Json(training_result(id, &t)?))
+}
+
+/// Uses a trained decoder online from now on.
+#[utoipa::path(post, path = "/api/model/accept", tag = "training", request_body = wire::AcceptModelRequest,
+    security(("operator" = [])),
+    responses((status = 200, body = wire::ModelInfo), (status = 401, body = ErrorBody),
+        (status = 404, body = ErrorBody)))]
+pub(super) async fn accept_model(
+    _: Operator,
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<wire::AcceptModelRequest>,
+) -> Result<Json<wire::ModelInfo>, ApiError> {
+    let t = state
+        .trainings
+        .get(&req.training_id)
+        .ok_or_else(|| ApiError::NotFound(format!("no training {:?}", req.training_id)))?;
+    let cv = (
+        t.report
+            .imagery
+            .as_ref()
+            .map(|c| c.openvibe_cv.mean_accuracy),
+        t.report.jaw.as_ref().map(|c| c.openvibe_cv.mean_accuracy),
+    );
+    let (reply, rx) = oneshot::channel();
+    state
+        .live
+        .requests
+        .send(Request::LoadDecoder {
+            model: Box::new(t.model.clone()),
+            source: req.training_id.clone(),
+            cv,
+            reply,
+        })
+        .await
+        .map_err(|_| ApiError::Unavailable)?;
+    rx.await.map_err(|_| ApiError::Unavailable)??;
+    model_info(&state)
+        .await?
+        .map(Json)
+        .ok_or(ApiError::Unavailable)
+}
+
+async fn model_info(state: &AppState) -> Result<Option<wire::ModelInfo>, ApiError> {
+    let (reply, rx) = oneshot::channel();
+    state
+        .live
+        .requests
+        .send(Request::Model { reply })
+        .await
+        .map_err(|_| ApiError::Unavailable)?;
+    rx.await.map_err(|_| ApiError::Unavailable)
+}
+
+/// The decoder in use (null when none).
+#[utoipa::path(get, path = "/api/model", tag = "training",
+    responses((status = 200, body = Option<wire::ModelInfo>)))]
+pub(super) async fn get_model(
+    State(state): State<AppState>,
+) -> Result<Json<Option<wire::ModelInfo>>, ApiError> {
+    Ok(Json(model_info(&state).await?))
+}

@@ -29,6 +29,8 @@ pub struct AppState {
     pub token: Arc<str>,
     /// The control loop.
     pub live: LiveHandle,
+    /// Trainings waiting for the operator's decision.
+    pub trainings: crate::training::TrainingStore,
 }
 
 impl std::fmt::Debug for AppState {
@@ -56,6 +58,16 @@ pub fn router(state: AppState) -> Router {
         .route("/api/key", post(api::post_key))
         .route("/api/estop", post(api::estop))
         .route("/api/resume", post(api::resume))
+        .route(
+            "/api/sessions",
+            get(api::list_sessions).post(api::start_session),
+        )
+        .route("/api/sessions/stop", post(api::stop_session))
+        .route("/api/sessions/{folder}", get(api::get_session))
+        .route("/api/train", post(api::train))
+        .route("/api/train/{id}", get(api::get_training))
+        .route("/api/model", get(api::get_model))
+        .route("/api/model/accept", post(api::accept_model))
         .route("/api/openapi.json", get(openapi::openapi_json))
         .route("/ws", get(ws::upgrade))
         .fallback(assets::static_file)

@@ -17,10 +17,14 @@ use crate::wire;
         api::health, api::state, api::scene, api::get_impedance, api::put_impedance,
         api::get_planner, api::put_planner, api::put_setpoint, api::put_attractor,
         api::put_keyboard, api::post_key, api::estop, api::resume,
+        api::start_session, api::stop_session, api::list_sessions, api::get_session,
+        api::train, api::get_training, api::accept_model, api::get_model,
     ),
     components(schemas(ErrorBody, wire::Accepted, wire::StateFrame, wire::Scene,
         wire::ImpedanceRequest, wire::ImpedanceMsg, wire::PlannerRequest, wire::PlannerMsg,
-        wire::SetpointRequest, wire::AttractorRequest, wire::KeyboardRequest, wire::KeyRequest)),
+        wire::SetpointRequest, wire::AttractorRequest, wire::KeyboardRequest, wire::KeyRequest,
+        wire::StartSessionRequest, wire::SessionInfo, wire::TrainRequest, wire::TrainingResult,
+        wire::AcceptModelRequest, wire::ModelInfo)),
     modifiers(&Security),
 )]
 pub struct ApiDoc;

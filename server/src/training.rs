@@ -1,0 +1,207 @@
+//! Training the decoder from recorded calibration sessions: read each session's EDF+ file (the
+//! three derivations and the `cue/...` annotations), train with the paper's settings, keep the
+//! result until the operator accepts it (or trains again).
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+use softbci_core::decode::{
+    self, Cue, CueLabel, DecoderConfig, IcaRemoval, LdaKind, TrainedDecoder, TrainingRecording,
+    TrainingReport,
+};
+use softbci_core::experiment::graz::CueClass;
+use softbci_hardware::edf;
+
+use crate::record::{DERIVATIONS, Manifest};
+use crate::wire::TrainRequest;
+
+/// The paper's acceptance threshold for the imagery classifier (OpenViBE-compatible CV).
+pub const PAPER_IMAGERY_THRESHOLD: f64 = 0.75;
+/// The paper's acceptance threshold for the jaw classifier.
+pub const PAPER_JAW_THRESHOLD: f64 = 0.85;
+
+/// Why training failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainingError {
+    /// The request names no session, an unknown session or a session of the wrong kind.
+    #[error("{0}")]
+    Request(String),
+    /// A recording could not be read.
+    #[error("session {folder}: {message}")]
+    Recording {
+        /// The session.
+        folder: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The trainer refused (too few trials, a class missing, …).
+    #[error("{0}")]
+    Train(#[from] decode::TrainError),
+}
+
+/// A finished training.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    /// The model.
+    pub model: TrainedDecoder,
+    /// The report.
+    pub report: TrainingReport,
+    /// Whether the paper's thresholds are met.
+    pub meets_paper_thresholds: bool,
+}
+
+/// Trainings waiting for the operator, by id.
+#[derive(Debug, Clone, Default)]
+pub struct TrainingStore {
+    inner: Arc<Mutex<(u64, HashMap<String, Trained>)>>,
+}
+
+impl TrainingStore {
+    /// Keeps `t` and returns its id.
+    pub fn insert(&self, t: Trained) -> String {
+        let mut g = self
+            .inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        g.0 += 1;
+        let id = format!("training-{}", g.0);
+        g.1.insert(id.clone(), t);
+        id
+    }
+
+    /// The training `id`.
+    pub fn get(&self, id: &str) -> Option<Trained> {
+        let g = self
+            .inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        g.1.get(id).cloned()
+    }
+}
+
+fn cue_label(text: &str) -> Option<CueLabel> {
+    CueClass::from_annotation(text).map(|c| match c {
+        CueClass::Rest => CueLabel::Rest,
+        CueClass::Imagery => CueLabel::Imagery,
+        CueClass::Relax => CueLabel::NoClench,
+        CueClass::Clench => CueLabel::Clench,
+    })
+}
+
+/// Reads a recorded session as a training recording (EEG from the EDF+ file, cues from its
+/// annotations, both on the file's clock).
+///
+/// # Errors
+/// [`TrainingError::Recording`] naming the session and the problem.
+pub fn read_session(root: &Path, folder: &str) -> Result<TrainingRecording, TrainingError> {
+    let err = |message: String| TrainingError::Recording {
+        folder: folder.to_owned(),
+        message,
+    };
+    if folder.contains('/') || folder.contains('\\') || folder.starts_with('.') {
+        return Err(err("not a session name".into()));
+    }
+    let dir = root.join(folder);
+    let manifest = Manifest::read(&dir).map_err(|e| err(e.to_string()))?;
+    let path = dir.join(&manifest.eeg.file);
+    let file = edf::read_edf_with(&path, edf::ReadOptions { recover: true })
+        .map_err(|e| err(e.to_string()))?;
+    let mut channels = Vec::with_capacity(3);
+    for d in DERIVATIONS {
+        let sig = file
+            .signal(&format!("EEG {d}"))
+            .ok_or_else(|| err(format!("no signal `EEG {d}` in {}", path.display())))?;
+        channels.push(sig);
+    }
+    let n = channels.iter().map(|c| c.samples.len()).min().unwrap_or(0);
+    let samples = (0..n)
+        .map(|i| {
+            [
+                channels[0].samples[i],
+                channels[1].samples[i],
+                channels[2].samples[i],
+            ]
+        })
+        .collect();
+    let cues = file
+        .annotations
+        .iter()
+        .filter_map(|a| {
+            cue_label(&a.text).map(|label| Cue {
+                t_secs: a.onset_secs,
+                label,
+            })
+        })
+        .collect();
+    Ok(TrainingRecording {
+        name: folder.to_owned(),
+        t0_secs: 0.0,
+        samples,
+        cues,
+    })
+}
+
+/// Trains from the sessions a request names.
+///
+/// # Errors
+/// [`TrainingError`] naming what is missing or wrong.
+pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> {
+    if req.imagery.is_empty() && req.jaw.is_empty() {
+        return Err(TrainingError::Request(
+            "name at least one imagery or jaw calibration session".into(),
+        ));
+    }
+    let mut recordings = Vec::new();
+    for (folders, kind) in [
+        (&req.imagery, "imagery_calibration"),
+        (&req.jaw, "jaw_calibration"),
+    ] {
+        for f in folders {
+            let rec = read_session(root, f)?;
+            let manifest = Manifest::read(&root.join(f)).map_err(|e| TrainingError::Recording {
+                folder: f.clone(),
+                message: e.to_string(),
+            })?;
+            if manifest.kind != kind {
+                return Err(TrainingError::Request(format!(
+                    "session {f} is a {} session, not {kind}",
+                    manifest.kind
+                )));
+            }
+            recordings.push(rec);
+        }
+    }
+    let mut config = DecoderConfig::paper();
+    match req.lda.as_deref() {
+        None | Some("plain") => {}
+        Some("shrinkage") => config.lda = LdaKind::LedoitWolf,
+        Some(other) => {
+            return Err(TrainingError::Request(format!(
+                "lda: use \"plain\" or \"shrinkage\", got {other:?}"
+            )));
+        }
+    }
+    if let Some(remove) = &req.ica_remove {
+        if remove.iter().any(|i| *i >= 3) {
+            return Err(TrainingError::Request(
+                "ica_remove: components are numbered 0, 1, 2".into(),
+            ));
+        }
+        config.ica.removal = IcaRemoval::Components(remove.clone());
+    }
+    let (model, report) = decode::train(&recordings, &config)?;
+    let imagery_ok = report
+        .imagery
+        .as_ref()
+        .is_none_or(|c| c.openvibe_cv.mean_accuracy >= PAPER_IMAGERY_THRESHOLD);
+    let jaw_ok = report
+        .jaw
+        .as_ref()
+        .is_none_or(|c| c.openvibe_cv.mean_accuracy >= PAPER_JAW_THRESHOLD);
+    Ok(Trained {
+        model,
+        meets_paper_thresholds: imagery_ok && jaw_ok,
+        report,
+    })
+}

@@ -1,0 +1,238 @@
+//! Sessions end to end on a sped-up live loop: record calibrations with the signal-level
+//! simulated participant, train from the recordings, accept the model, run free control, and
+//! replay the recording with identical labels.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use http_body_util::BodyExt;
+use softbci_server::config::Config;
+use softbci_server::http::{AppState, router};
+use tokio_util::sync::CancellationToken;
+use tower::ServiceExt;
+
+const TOKEN: &str = "test-token-0123456789";
+
+struct Rig {
+    state: AppState,
+    shutdown: CancellationToken,
+    thread: Option<std::thread::JoinHandle<()>>,
+    dir: PathBuf,
+}
+
+impl Drop for Rig {
+    fn drop(&mut self) {
+        self.shutdown.cancel();
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn rig(name: &str, overlay: &str) -> Rig {
+    let dir = std::env::temp_dir().join(format!("softbci-sessions-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = Config::from_layers(Some((overlay, "test.toml"))).unwrap();
+    let mut settings = cfg.validate().unwrap();
+    settings.recordings = dir.clone();
+    let shutdown = CancellationToken::new();
+    let (live, thread) = softbci_server::startup::start(&settings, shutdown.clone()).unwrap();
+    Rig {
+        state: AppState {
+            token: TOKEN.into(),
+            live,
+            trainings: Default::default(),
+        },
+        shutdown,
+        thread: Some(thread),
+        dir,
+    }
+}
+
+async fn call(
+    rig: &Rig,
+    method: &str,
+    path: &str,
+    body: Option<&str>,
+) -> (StatusCode, serde_json::Value) {
+    let mut req = Request::builder()
+        .method(method)
+        .uri(path)
+        .header("authorization", format!("Bearer {TOKEN}"));
+    if body.is_some() {
+        req = req.header("content-type", "application/json");
+    }
+    let req = req
+        .body(body.map_or_else(Body::empty, |b| Body::from(b.to_owned())))
+        .unwrap();
+    let resp = router(rig.state.clone()).oneshot(req).await.unwrap();
+    let status = resp.status();
+    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+    (
+        status,
+        serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null),
+    )
+}
+
+/// Waits until the session `folder` has been seen running and then ended.
+async fn wait_until_done(rig: &Rig, folder: &str, limit: Duration) {
+    let start = Instant::now();
+    let mut seen = false;
+    loop {
+        let (_, state) = call(rig, "GET", "/api/state", None).await;
+        let running = state["session"]["folder"] == folder;
+        seen |= running;
+        if seen && !running {
+            return;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "session did not end: {}",
+            state["protocol"]
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+const SPED_UP_SIGNAL: &str = "[server]\nclock_speed = 50.0\n[sources]\nparticipant = \"signal\"\n\
+[session]\nautostart = \"none\"\ndemo_decoder = false\n";
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn calibrate_train_accept_and_drive_then_replay_identically() {
+    let rig = rig("flow", SPED_UP_SIGNAL);
+    // Imagery calibration, 20 trials per class (≈ 4 min of session, ≈ 5 s at ×50).
+    let (s, info) = call(
+        &rig,
+        "POST",
+        "/api/sessions",
+        Some(r#"{"kind":"imagery_calibration","trials_per_class":20,"seed":3,"note":"P01"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{info}");
+    let imagery = info["folder"].as_str().unwrap().to_owned();
+    // A second session while one runs: 409 with a message, nothing lost.
+    let (s, err) = call(
+        &rig,
+        "POST",
+        "/api/sessions",
+        Some(r#"{"kind":"free_control"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT);
+    assert!(err["error"].as_str().unwrap().contains(&imagery), "{err}");
+    wait_until_done(&rig, &imagery, Duration::from_secs(60)).await;
+    let (s, jaw) = call(
+        &rig,
+        "POST",
+        "/api/sessions",
+        Some(r#"{"kind":"jaw_calibration","trials_per_class":10,"seed":4}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED);
+    let jaw = jaw["folder"].as_str().unwrap().to_owned();
+    wait_until_done(&rig, &jaw, Duration::from_secs(60)).await;
+
+    let (_, list) = call(&rig, "GET", "/api/sessions", None).await;
+    let list = list.as_array().unwrap();
+    assert_eq!(list.len(), 2);
+    for s in list {
+        assert_eq!(s["status"], "complete", "{s}");
+        assert!(s["eeg_samples"].as_u64().unwrap() > 125 * 60, "{s}");
+    }
+    let cal = list
+        .iter()
+        .find(|s| s["folder"] == imagery.as_str())
+        .unwrap();
+    assert_eq!(cal["cues"]["rest"], 20);
+    assert_eq!(cal["cues"]["imagery"], 20);
+    assert_eq!(cal["note"], "P01");
+
+    // Too few trials / wrong kind / unknown session: 422 with the reason.
+    let (s, e) = call(
+        &rig,
+        "POST",
+        "/api/train",
+        Some(&format!(r#"{{"imagery":["{jaw}"]}}"#)),
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        e["error"].as_str().unwrap().contains("jaw_calibration"),
+        "{e}"
+    );
+    let (s, e) = call(&rig, "POST", "/api/train", Some(r#"{"imagery":["nope"]}"#)).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    let (s, e) = call(&rig, "POST", "/api/train", Some("{}")).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+
+    let body = format!(r#"{{"imagery":["{imagery}"],"jaw":["{jaw}"]}}"#);
+    let (s, trained) = call(&rig, "POST", "/api/train", Some(&body)).await;
+    assert_eq!(s, StatusCode::OK, "{trained}");
+    let report = &trained["report"];
+    let ov = report["imagery"]["openvibe_cv"]["mean_accuracy"]
+        .as_f64()
+        .unwrap();
+    let honest = report["imagery"]["trialwise_cv"]["window_metrics"]["balanced_accuracy"]
+        .as_f64()
+        .unwrap();
+    // 20 trials per class of a simulated participant trained to the paper's criterion.
+    assert!(ov > 0.7 && honest > 0.7, "imagery CV {ov} / {honest}");
+    assert!(
+        report["jaw"]["openvibe_cv"]["mean_accuracy"]
+            .as_f64()
+            .unwrap()
+            > 0.8
+    );
+    let id = trained["training_id"].as_str().unwrap().to_owned();
+    let (s, model) = call(
+        &rig,
+        "POST",
+        "/api/model/accept",
+        Some(&format!(r#"{{"training_id":"{id}"}}"#)),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{model}");
+    assert_eq!(model["source"], id.as_str());
+    assert_eq!(model["imagery"], true);
+
+    // Free control with a goal: the accepted decoder moves the attractor.
+    let (s, free) = call(
+        &rig,
+        "POST",
+        "/api/sessions",
+        Some(r#"{"kind":"free_control"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED);
+    let free = free["folder"].as_str().unwrap().to_owned();
+    call(
+        &rig,
+        "PUT",
+        "/api/setpoint",
+        Some(r#"{"goal_m":[-0.015,0.15]}"#),
+    )
+    .await;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let (_, st) = call(&rig, "GET", "/api/state", None).await;
+    assert_eq!(st["decoding"], true);
+    assert!(st["labels"].as_u64().unwrap() > 200, "{}", st["labels"]);
+    assert_ne!(st["attractor_m"][0].as_f64().unwrap(), 0.0);
+    let (s, stopped) = call(&rig, "POST", "/api/sessions/stop", None).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(stopped["status"], "complete");
+    let (s, _) = call(&rig, "POST", "/api/sessions/stop", None).await;
+    assert_eq!(s, StatusCode::CONFLICT);
+
+    // The recording replays through the Engine with exactly the live labels.
+    let report =
+        softbci_server::replay::replay(&rig.dir.join(&free), softbci_server::replay::Speed::Max)
+            .unwrap();
+    assert!(report.recorded_labels > 200, "{report:?}");
+    assert_eq!(report.replayed_labels, report.recorded_labels, "{report:?}");
+    assert_eq!(report.mismatches, 0, "{report:?}");
+}
