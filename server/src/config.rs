@@ -68,6 +68,12 @@ pub struct Config {
     pub session: SessionConfig,
     /// `[view]`.
     pub view: ViewSettings,
+    /// `[robot.*]` device settings (validated into the hardware crate's types).
+    pub robot: toml::Value,
+    /// `[pose.*]`.
+    pub pose: toml::Value,
+    /// `[eeg.*]`.
+    pub eeg: toml::Value,
 }
 
 /// `[server]`.
@@ -94,8 +100,12 @@ pub struct SourcesConfig {
     pub robot: String,
     /// `sim` or `natnet`.
     pub pose: String,
+    /// `simulated`, `replay`, `lsl`, `openvibe` or `none`.
+    pub eeg: String,
     /// `label`, `signal` or `none`.
     pub participant: String,
+    /// Bipolar derivations for LSL and replayed recordings.
+    pub derivations: Vec<String>,
 }
 
 /// `[control]`.
@@ -213,6 +223,8 @@ pub struct Settings {
     pub effective_json: serde_json::Value,
     /// Projection view.
     pub view: ViewSettings,
+    /// Devices.
+    pub sources: crate::sources::Sources,
 }
 
 fn merge(base: &mut toml::Value, overlay: toml::Value) {
@@ -303,6 +315,106 @@ impl Config {
         }
     }
 
+    fn section<T: serde::de::DeserializeOwned>(
+        table: &toml::Value,
+        name: &str,
+        key: &'static str,
+    ) -> Result<T, ConfigError> {
+        let v = table
+            .get(name)
+            .cloned()
+            .unwrap_or_else(|| toml::Value::Table(Default::default()));
+        v.try_into()
+            .map_err(|e: toml::de::Error| invalid(key, e.to_string()))
+    }
+
+    /// Validates `[sources]` and the device sections it selects.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn sources(&self) -> Result<crate::sources::Sources, ConfigError> {
+        use crate::sources::{EegChoice, PoseChoice, RobotChoice};
+        let robot = match self.sources.robot.as_str() {
+            "sim" => RobotChoice::Sim,
+            "dynamixel" => RobotChoice::Dynamixel(Box::new(Self::section(
+                &self.robot,
+                "dynamixel",
+                "robot.dynamixel",
+            )?)),
+            other => {
+                return Err(invalid(
+                    "sources.robot",
+                    format!("`{other}`: use \"sim\" or \"dynamixel\""),
+                ));
+            }
+        };
+        let pose = match self.sources.pose.as_str() {
+            "sim" => PoseChoice::Sim,
+            "natnet" => PoseChoice::NatNet(Box::new(Self::section(
+                &self.pose,
+                "natnet",
+                "pose.natnet",
+            )?)),
+            other => {
+                return Err(invalid(
+                    "sources.pose",
+                    format!("`{other}`: use \"sim\" or \"natnet\""),
+                ));
+            }
+        };
+        match (&robot, &pose) {
+            (RobotChoice::Sim, PoseChoice::NatNet(_)) => {
+                return Err(invalid(
+                    "sources.pose",
+                    "the simulated robot has no markers: use pose = \"sim\" with robot = \"sim\"",
+                ));
+            }
+            (RobotChoice::Dynamixel(_), PoseChoice::Sim) => {
+                return Err(invalid(
+                    "sources.pose",
+                    "the real robot needs motion capture: use pose = \"natnet\" with robot = \"dynamixel\"",
+                ));
+            }
+            _ => {}
+        }
+        let eeg = match self.sources.eeg.as_str() {
+            "simulated" => EegChoice::Simulated,
+            "none" => EegChoice::None,
+            "replay" => {
+                let r: crate::sources::ReplaySourceConfig =
+                    Self::section(&self.eeg, "replay", "eeg.replay")?;
+                if r.file.as_os_str().is_empty() {
+                    return Err(invalid("eeg.replay.file", "name the EDF file to replay"));
+                }
+                EegChoice::Replay(r)
+            }
+            "lsl" => EegChoice::Lsl(
+                Box::new(Self::section(&self.eeg, "lsl", "eeg.lsl")?),
+                self.sources.derivations.clone(),
+            ),
+            "openvibe" => EegChoice::OpenVibe(Box::new(Self::section(
+                &self.eeg,
+                "openvibe",
+                "eeg.openvibe",
+            )?)),
+            other => {
+                return Err(invalid(
+                    "sources.eeg",
+                    format!(
+                        "`{other}`: use \"simulated\", \"replay\", \"lsl\", \"openvibe\" or \"none\""
+                    ),
+                ));
+            }
+        };
+        if !matches!(robot, RobotChoice::Sim) && matches!(eeg, EegChoice::Simulated) {
+            return Err(invalid(
+                "sources.eeg",
+                "the simulated participant drives the simulated robot only; choose lsl, openvibe or replay",
+            ));
+        }
+        Ok(crate::sources::Sources { robot, pose, eeg })
+    }
+
     /// The configuration as JSON with the token removed.
     pub fn effective_json(&self) -> serde_json::Value {
         let mut copy = self.clone();
@@ -328,25 +440,8 @@ impl Config {
         let token = Some(self.server.token.trim().to_owned()).filter(|t| !t.is_empty());
         let snapshot_hz = positive("server.snapshot_hz", self.server.snapshot_hz)?;
 
-        match self.sources.robot.as_str() {
-            "sim" => {}
-            other => {
-                return Err(invalid(
-                    "sources.robot",
-                    format!("`{other}` is not available in this build (use \"sim\")"),
-                ));
-            }
-        }
-        match self.sources.pose.as_str() {
-            "sim" => {}
-            other => {
-                return Err(invalid(
-                    "sources.pose",
-                    format!("`{other}` is not available in this build (use \"sim\")"),
-                ));
-            }
-        }
-        let level = match self.sources.participant.as_str() {
+        let sources = self.sources()?;
+        let mut level = match self.sources.participant.as_str() {
             "label" => ParticipantLevel::Label,
             "signal" => ParticipantLevel::Signal,
             "none" => ParticipantLevel::None,
@@ -357,6 +452,10 @@ impl Config {
                 ));
             }
         };
+        if !matches!(sources.eeg, crate::sources::EegChoice::Simulated) {
+            // Another source provides EEG or labels: the simulated participant stays silent.
+            level = ParticipantLevel::None;
+        }
 
         let c = &self.control;
         let rate_hz = positive("control.rate_hz", c.rate_hz)?;
@@ -496,10 +595,17 @@ impl Config {
         if !(0.01..=100.0).contains(&clock_speed) {
             return Err(invalid("server.clock_speed", "must be in [0.01, 100]"));
         }
+        if (clock_speed - 1.0).abs() > 1e-12 && !sources.all_simulated() {
+            return Err(invalid(
+                "server.clock_speed",
+                "real devices run in real time: clock_speed must be 1 with hardware sources",
+            ));
+        }
         let mut world = world;
         // The Engine decodes exactly what the recording stores (see SimWorld).
         world.eeg_edf_range_uv = Some(crate::record::EEG_RANGE_UV);
         Ok(Settings {
+            sources,
             clock_speed,
             record: self.session.record,
             demo_decoder: self.session.demo_decoder,
@@ -566,6 +672,18 @@ mod tests {
                 "participant.imagery_accuracy",
             ),
             ("[sim]\nintegrator = \"rk4\"\n", "sim.integrator"),
+            ("[sources]\neeg = \"bluetooth\"\n", "sources.eeg"),
+            ("[sources]\nrobot = \"dynamixel\"\n", "sources.pose"),
+            ("[sources]\npose = \"natnet\"\n", "sources.pose"),
+            ("[sources]\neeg = \"replay\"\n", "eeg.replay.file"),
+            (
+                "[pose.natnet]\nbase_body_id = \"three\"\n[sources]\nrobot = \"dynamixel\"\npose = \"natnet\"\neeg = \"lsl\"\n",
+                "pose.natnet",
+            ),
+            (
+                "[eeg.lsl]\nstall_ms = 3\nbogus = 1\n[sources]\neeg = \"lsl\"\n",
+                "eeg.lsl",
+            ),
         ] {
             let cfg = Config::from_layers(Some((toml, "u.toml"))).unwrap();
             let msg = cfg.validate().unwrap_err().to_string();

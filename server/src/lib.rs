@@ -11,6 +11,7 @@ pub mod http;
 pub mod live;
 pub mod record;
 pub mod replay;
+pub mod sources;
 pub mod startup;
 pub mod token;
 pub mod training;

@@ -128,6 +128,8 @@ pub struct LiveConfig {
     pub record: bool,
     /// Effective configuration stored in each session manifest (no token).
     pub settings_json: serde_json::Value,
+    /// Devices (servos, mocap, EEG and label streams).
+    pub sources: crate::sources::Sources,
 }
 
 /// Handles to a running control loop.
@@ -171,6 +173,9 @@ pub enum LiveError {
     /// A setting is out of range.
     #[error("{0}")]
     Invalid(String),
+    /// A device could not start.
+    #[error("{0}")]
+    Device(#[from] crate::sources::SourceError),
     /// The thread could not be spawned.
     #[error("spawning the control thread: {0}")]
     Spawn(#[from] std::io::Error),
@@ -249,8 +254,13 @@ pub fn spawn(
         }
     }
     let engine = Engine::new(config.engine.clone())?;
-    let world = SimWorld::new(config.world.clone())?;
+    let world = match config.sources.robot {
+        crate::sources::RobotChoice::Sim => Some(SimWorld::new(config.world.clone())?),
+        crate::sources::RobotChoice::Dynamixel(_)
+        | crate::sources::RobotChoice::DynamixelOnPort(..) => None,
+    };
     let origin = Instant::now();
+    let devices = crate::sources::Devices::start(&config.sources, origin)?;
     let scene = Arc::new(scene(&engine, config.snapshot_hz, &config.view));
     let scene_json = to_json(&ServerMsg::Scene((*scene).clone()));
     let first = Arc::new(StateFrame::from_snapshot(
@@ -281,6 +291,7 @@ pub fn spawn(
     let mut lp = ControlLoop {
         engine,
         world,
+        devices,
         requests: req_rx,
         state_tx,
         frames_tx,
@@ -355,7 +366,9 @@ struct ActiveSession {
 
 struct ControlLoop {
     engine: Engine,
-    world: SimWorld,
+    /// The simulated robot and participant (None with the real robot).
+    world: Option<SimWorld>,
+    devices: crate::sources::Devices,
     requests: mpsc::Receiver<Request>,
     state_tx: watch::Sender<Arc<StateFrame>>,
     frames_tx: watch::Sender<Arc<str>>,
@@ -408,14 +421,25 @@ impl ControlLoop {
             self.out.clear();
             self.drain_requests(t);
             self.eeg.clear();
-            let record_eeg = self.session.as_ref().is_some_and(|s| s.recorder.is_some());
-            let eeg = record_eeg.then_some(&mut self.eeg);
-            if let Err(e) = self.world.step(&mut self.engine, t, &mut self.out, eeg) {
-                tracing::error!(error = %e, "simulated robot failed; e-stopping");
-                let _ = self
-                    .engine
-                    .handle(t, Event::Command(Command::EStop), &mut self.out);
+            self.devices
+                .poll(t, &mut self.engine, &mut self.out, &mut self.eeg);
+            match self.world.as_mut() {
+                Some(world) => {
+                    let record_eeg = self.session.as_ref().is_some_and(|s| s.recorder.is_some());
+                    let eeg = record_eeg.then_some(&mut self.eeg);
+                    if let Err(e) = world.step(&mut self.engine, t, &mut self.out, eeg) {
+                        tracing::error!(error = %e, "simulated robot failed; e-stopping");
+                        let _ =
+                            self.engine
+                                .handle(t, Event::Command(Command::EStop), &mut self.out);
+                    }
+                }
+                None => {
+                    // Ticks are strictly increasing; a rejected tick has nothing to undo.
+                    let _ = self.engine.handle(t, Event::Tick, &mut self.out);
+                }
             }
+            self.devices.apply(&self.out);
             self.stats.ticks += 1;
             self.stats.compute.record(woke.elapsed().as_secs_f64());
             let out = std::mem::take(&mut self.out);
@@ -432,6 +456,12 @@ impl ControlLoop {
             }
         }
         let t = self.now_secs();
+        // Motors safe first, then the files.
+        let mut out = Vec::new();
+        let _ = self
+            .engine
+            .handle(t, Event::Command(Command::EStop), &mut out);
+        self.devices.apply(&out);
         if self.session.is_some() {
             // Shutdown ends the session; it did not run to its end.
             self.close_session(t, false);

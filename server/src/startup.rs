@@ -74,6 +74,7 @@ pub fn start(
             recordings: settings.recordings.clone(),
             record: settings.record,
             settings_json: settings.effective_json.clone(),
+            sources: settings.sources.clone(),
         },
         shutdown,
     )

@@ -1,0 +1,571 @@
+//! The live inputs and outputs besides the simulator: the servo bus, motion capture, an LSL EEG
+//! inlet, the OpenViBE label stream and recorded-EEG replay. Each device runs on its own named
+//! thread (in `softbci-hardware`) and reports into one bounded queue; the control loop drains
+//! the queue every tick and turns the reports into Engine events, and turns the Engine's
+//! actuation and make-safe outputs into servo commands.
+//!
+//! Clocks: every event is put on the Engine clock (seconds since the loop's origin). Device
+//! timestamps are converted once: LSL sample times through the offset between the LSL clock and
+//! the loop's origin, mocap frames by their arrival instant.
+
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::time::Instant;
+
+use serde::Deserialize;
+use softbci_core::bmi::{ImageryClass, LabelPair};
+use softbci_core::dsp::{Derivation, Frame, Montage, StreamingResampler};
+use softbci_core::engine::{Engine, Event, FaultSource, Output};
+use softbci_core::model::Pose;
+use softbci_hardware::dynamixel::{DynamixelConfig, spawn_dynamixel};
+use softbci_hardware::mocap::{MocapEvent, NatNetConfig, NatNetReceiver};
+use softbci_hardware::motor::{MotorDriver, MotorEvent, StopReason};
+use softbci_hardware::openvibe::{
+    OpenVibeClient, OpenVibeConfig, OpenVibeEvent, imagery_sign, jaw_clench,
+};
+use softbci_hardware::sink::FnSink;
+
+/// Rate the decoder runs at, Hz.
+pub const DECODER_RATE_HZ: f64 = 125.0;
+
+/// `[eeg.replay]`: stream a recording as if it were live.
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReplaySourceConfig {
+    /// EDF/EDF+ file: a softbci session's `eeg.edf`, or any recording with the derivations'
+    /// electrodes (e.g. PhysioNet `S001R04.edf`).
+    pub file: PathBuf,
+    /// Bipolar derivations, for recordings of single electrodes.
+    pub derivations: Vec<String>,
+    /// Start again at the end.
+    pub loop_playback: bool,
+}
+
+impl Default for ReplaySourceConfig {
+    fn default() -> Self {
+        Self {
+            file: PathBuf::new(),
+            derivations: ["FC3-CP3", "FCz-CPz", "FC4-CP4"].map(String::from).to_vec(),
+            loop_playback: true,
+        }
+    }
+}
+
+/// An already open serial port, handed over once (the servo emulator's pty in dry runs and
+/// tests).
+pub type SharedPort = std::sync::Arc<std::sync::Mutex<Option<serial2::SerialPort>>>;
+
+/// Which robot.
+#[derive(Debug, Clone)]
+pub enum RobotChoice {
+    /// The simulated plant.
+    Sim,
+    /// The Dynamixel servos.
+    Dynamixel(Box<DynamixelConfig>),
+    /// The Dynamixel driver on an already open port (e.g. `dynamixel::emulator::Emulator`).
+    DynamixelOnPort(Box<DynamixelConfig>, SharedPort),
+}
+
+/// Where the pose comes from.
+#[derive(Debug, Clone)]
+pub enum PoseChoice {
+    /// The simulated plant's exact state.
+    Sim,
+    /// OptiTrack over NatNet.
+    NatNet(Box<NatNetConfig>),
+}
+
+/// Where EEG (or labels) come from.
+#[derive(Debug, Clone)]
+pub enum EegChoice {
+    /// The simulated participant (label or signal level).
+    Simulated,
+    /// A recording streamed in real time.
+    Replay(ReplaySourceConfig),
+    /// An LSL EEG stream, and the derivations to take from it.
+    Lsl(Box<softbci_hardware::lsl::LslInletConfig>, Vec<String>),
+    /// OpenViBE's two classifier label streams (no EEG).
+    OpenVibe(Box<OpenVibeConfig>),
+    /// Nothing (keyboard or privileged runs).
+    None,
+}
+
+/// Validated source selection.
+#[derive(Debug, Clone)]
+pub struct Sources {
+    /// Robot.
+    pub robot: RobotChoice,
+    /// Pose.
+    pub pose: PoseChoice,
+    /// EEG.
+    pub eeg: EegChoice,
+}
+
+impl Sources {
+    /// Whether everything is simulated (the clock may then be sped up).
+    pub fn all_simulated(&self) -> bool {
+        matches!(self.robot, RobotChoice::Sim)
+            && matches!(self.pose, PoseChoice::Sim)
+            && matches!(
+                self.eeg,
+                EegChoice::Simulated | EegChoice::None | EegChoice::Replay(_)
+            )
+    }
+}
+
+/// Why a device could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SourceError {
+    /// The servos.
+    #[error("servos: {0}")]
+    Motors(String),
+    /// Motion capture.
+    #[error("motion capture: {0}")]
+    Mocap(String),
+    /// LSL.
+    #[error("LSL EEG: {0}")]
+    Lsl(String),
+    /// OpenViBE.
+    #[error("OpenViBE: {0}")]
+    OpenVibe(String),
+    /// The replay file.
+    #[error("replay: {0}")]
+    Replay(String),
+}
+
+enum HwEvent {
+    Motor(MotorEvent),
+    Mocap(MocapEvent),
+    Eeg(softbci_hardware::lsl::EegEvent),
+    OpenVibe(OpenVibeEvent),
+}
+
+/// Queue from the device threads to the loop (a 200 Hz mocap, a 50 Hz servo bus and EEG chunks
+/// fit many times over; a full queue drops the newest report, counted).
+const HW_QUEUE: usize = 4096;
+
+fn sink<T: Send + 'static>(
+    tx: &SyncSender<HwEvent>,
+    wrap: fn(T) -> HwEvent,
+) -> FnSink<impl FnMut(T) -> softbci_hardware::sink::Delivery + Send + 'static> {
+    let tx = tx.clone();
+    FnSink(move |e| match tx.try_send(wrap(e)) {
+        Ok(()) => softbci_hardware::sink::Delivery::Delivered,
+        Err(std::sync::mpsc::TrySendError::Full(_)) => softbci_hardware::sink::Delivery::Dropped,
+        Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
+            softbci_hardware::sink::Delivery::Closed
+        }
+    })
+}
+
+/// Derivation + resampling of an LSL stream into decoder frames with engine-clock times.
+struct LslFrontEnd {
+    montage: Option<Montage>,
+    resampler: Option<StreamingResampler>,
+    delay_secs: f64,
+    clock_offset_secs: f64,
+    anchor: Option<f64>,
+    emitted: u64,
+    scale_to_uv: f64,
+}
+
+/// One replayed recording.
+struct Replay {
+    frames: Vec<Frame>,
+    next: usize,
+    t0: Option<f64>,
+    loop_playback: bool,
+    lap: u64,
+}
+
+/// The running devices.
+pub struct Devices {
+    rx: Receiver<HwEvent>,
+    _tx: SyncSender<HwEvent>,
+    motors: Option<MotorDriver>,
+    _mocap: Option<NatNetReceiver>,
+    _lsl: Option<softbci_hardware::lsl::LslEegInlet>,
+    lsl_front: Option<LslFrontEnd>,
+    _openvibe: Option<OpenVibeClient>,
+    replay: Option<Replay>,
+    /// Unpaired or undecodable OpenViBE frames, device reports dropped.
+    pub dropped: u64,
+    /// Latest servo state (for the dashboard).
+    pub servo: Option<softbci_hardware::motor::MotorState>,
+    motors_stopped: bool,
+}
+
+impl std::fmt::Debug for Devices {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Devices")
+            .field("motors", &self.motors.is_some())
+            .field("replay", &self.replay.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+fn read_replay(cfg: &ReplaySourceConfig) -> Result<Vec<Frame>, SourceError> {
+    let err = |m: String| SourceError::Replay(format!("{}: {m}", cfg.file.display()));
+    let file = softbci_hardware::edf::read_edf_with(
+        &cfg.file,
+        softbci_hardware::edf::ReadOptions { recover: true },
+    )
+    .map_err(|e| err(e.to_string()))?;
+    // A softbci recording carries the derivations themselves.
+    let own: Vec<_> = crate::record::DERIVATIONS
+        .iter()
+        .filter_map(|d| file.signal(&format!("EEG {d}")))
+        .collect();
+    if own.len() == 3 {
+        let n = own.iter().map(|s| s.samples.len()).min().unwrap_or(0);
+        return Ok((0..n)
+            .map(|i| [own[0].samples[i], own[1].samples[i], own[2].samples[i]])
+            .collect());
+    }
+    let derivations = cfg
+        .derivations
+        .iter()
+        .map(|d| Derivation::parse(d))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| err(e.to_string()))?;
+    let labels: Vec<&str> = file.signals.iter().map(|s| s.label.as_str()).collect();
+    let channels: Vec<&[f64]> = file.signals.iter().map(|s| s.samples.as_slice()).collect();
+    let fs = file.signals.first().map_or(0.0, |s| s.fs_hz);
+    let rec = softbci_core::decode::TrainingRecording::from_channels(
+        &cfg.file.display().to_string(),
+        &labels,
+        &channels,
+        fs,
+        &derivations,
+        DECODER_RATE_HZ,
+        Vec::new(),
+    )
+    .map_err(|e| err(e.to_string()))?;
+    Ok(rec.samples)
+}
+
+impl Devices {
+    /// Starts the devices `sources` names. `origin` is the Engine clock's origin.
+    ///
+    /// # Errors
+    /// [`SourceError`] naming the device that failed.
+    pub fn start(sources: &Sources, origin: Instant) -> Result<Self, SourceError> {
+        let (tx, rx) = sync_channel(HW_QUEUE);
+        let mut d = Devices {
+            rx,
+            _tx: tx.clone(),
+            motors: None,
+            _mocap: None,
+            _lsl: None,
+            lsl_front: None,
+            _openvibe: None,
+            replay: None,
+            dropped: 0,
+            servo: None,
+            motors_stopped: false,
+        };
+        let started = match &sources.robot {
+            RobotChoice::Sim => None,
+            RobotChoice::Dynamixel(cfg) => Some(spawn_dynamixel(cfg, sink(&tx, HwEvent::Motor))),
+            RobotChoice::DynamixelOnPort(cfg, port) => {
+                let port = port
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .take()
+                    .ok_or_else(|| {
+                        SourceError::Motors("the serial port was already used".into())
+                    })?;
+                Some(softbci_hardware::dynamixel::spawn_dynamixel_on_port(
+                    port,
+                    cfg,
+                    sink(&tx, HwEvent::Motor),
+                ))
+            }
+        };
+        if let Some(started) = started {
+            let (driver, info) = started.map_err(|e| SourceError::Motors(e.to_string()))?;
+            tracing::info!(models = ?info.models, zero_ticks = ?info.zero_ticks, "servos ready");
+            d.motors = Some(driver);
+        }
+        if let PoseChoice::NatNet(cfg) = &sources.pose {
+            d._mocap = Some(
+                NatNetReceiver::spawn(cfg, sink(&tx, HwEvent::Mocap))
+                    .map_err(|e| SourceError::Mocap(e.to_string()))?,
+            );
+        }
+        match &sources.eeg {
+            EegChoice::Lsl(cfg, derivation_names) => {
+                let (inlet, desc) =
+                    softbci_hardware::lsl::LslEegInlet::spawn(cfg, sink(&tx, HwEvent::Eeg))
+                        .map_err(|e| SourceError::Lsl(e.to_string()))?;
+                let labels: Vec<&str> = desc.labels.iter().map(String::as_str).collect();
+                let montage = if desc.channels == 3 && labels.iter().all(|l| l.is_empty()) {
+                    None // an already-derived 3-channel stream
+                } else {
+                    let ds = derivation_names
+                        .iter()
+                        .map(|s| Derivation::parse(s))
+                        .collect::<Result<Vec<_>, _>>()
+                        .map_err(|e| SourceError::Lsl(e.to_string()))?;
+                    Some(
+                        Montage::resolve(&ds, &labels)
+                            .map_err(|e| SourceError::Lsl(e.to_string()))?,
+                    )
+                };
+                let resampler = if (desc.rate_hz - DECODER_RATE_HZ).abs() > 1e-9 {
+                    Some(
+                        StreamingResampler::new(3, desc.rate_hz, DECODER_RATE_HZ)
+                            .map_err(|e| SourceError::Lsl(e.to_string()))?,
+                    )
+                } else {
+                    None
+                };
+                let delay_secs = resampler
+                    .as_ref()
+                    .map_or(0.0, |r| r.delay_out_samples() as f64 / DECODER_RATE_HZ);
+                let scale_to_uv = match desc.units.first().map(String::as_str) {
+                    Some("V" | "volts") => 1e6,
+                    Some("mV") => 1e3,
+                    _ => 1.0,
+                };
+                d.lsl_front = Some(LslFrontEnd {
+                    montage,
+                    resampler,
+                    delay_secs,
+                    clock_offset_secs: softbci_hardware::lsl::lsl_clock()
+                        - origin.elapsed().as_secs_f64(),
+                    anchor: None,
+                    emitted: 0,
+                    scale_to_uv,
+                });
+                d._lsl = Some(inlet);
+            }
+            EegChoice::OpenVibe(cfg) => {
+                d._openvibe = Some(
+                    OpenVibeClient::spawn(cfg, sink(&tx, HwEvent::OpenVibe))
+                        .map_err(|e| SourceError::OpenVibe(e.to_string()))?,
+                );
+            }
+            EegChoice::Replay(cfg) => {
+                let frames = read_replay(cfg)?;
+                if frames.is_empty() {
+                    return Err(SourceError::Replay(format!(
+                        "{}: no samples",
+                        cfg.file.display()
+                    )));
+                }
+                d.replay = Some(Replay {
+                    frames,
+                    next: 0,
+                    t0: None,
+                    loop_playback: cfg.loop_playback,
+                    lap: 0,
+                });
+            }
+            EegChoice::Simulated | EegChoice::None => {}
+        }
+        Ok(d)
+    }
+
+    /// Whether the real robot is attached.
+    pub fn has_motors(&self) -> bool {
+        self.motors.is_some()
+    }
+
+    /// Drains the device reports into the Engine. EEG handed to the Engine is appended to `eeg`
+    /// (for the recorder).
+    pub fn poll(
+        &mut self,
+        t: f64,
+        engine: &mut Engine,
+        out: &mut Vec<Output>,
+        eeg: &mut Vec<(f64, Frame)>,
+    ) {
+        // Every report is put at the tick time: the Engine's clock only moves forward, and the
+        // reports of one tick are simultaneous for the controller.
+        let mut frames: Vec<(f64, Frame)> = Vec::new();
+        let mut latest_pose = None;
+        while let Ok(ev) = self.rx.try_recv() {
+            match ev {
+                HwEvent::Motor(MotorEvent::State(st)) => {
+                    if let Some(phi) = st.phi_present_rad {
+                        let _ = engine.handle(t, Event::PresentActuation { phi_rad: phi }, out);
+                    }
+                    self.servo = Some(st);
+                }
+                HwEvent::Motor(MotorEvent::Stopped(reason)) => {
+                    self.motors_stopped = true;
+                    let message = match reason {
+                        StopReason::Shutdown => "servo driver stopped".to_owned(),
+                        StopReason::EStop => "servo torque off (e-stop)".to_owned(),
+                        StopReason::Fault(f) => format!(
+                            "{:?}: {}{}",
+                            f.kind,
+                            f.message,
+                            if f.made_safe {
+                                " (torque off)"
+                            } else {
+                                " (could not confirm torque off)"
+                            }
+                        ),
+                    };
+                    let _ = engine.handle(
+                        t,
+                        Event::Fault {
+                            source: FaultSource::Servos,
+                            message,
+                        },
+                        out,
+                    );
+                }
+                // Latest value only: the controller uses the newest pose at each tick.
+                HwEvent::Mocap(MocapEvent::Sample(s)) => latest_pose = Some(s),
+                HwEvent::Mocap(MocapEvent::Hold { reason, since_ms }) => {
+                    tracing::warn!(?reason, since_ms, "motion capture holding");
+                }
+                HwEvent::Mocap(MocapEvent::Resumed) => tracing::info!("motion capture resumed"),
+                HwEvent::Eeg(softbci_hardware::lsl::EegEvent::Chunk(c)) => {
+                    if let Some(fe) = self.lsl_front.as_mut() {
+                        fe.convert(&c, &mut frames);
+                    }
+                }
+                HwEvent::Eeg(other) => tracing::warn!(event = ?other, "LSL EEG"),
+                HwEvent::OpenVibe(OpenVibeEvent::Pair(p)) => {
+                    let (Some(sign), Some(clench)) =
+                        (imagery_sign(p.imagery.code), jaw_clench(p.jaw.code))
+                    else {
+                        self.dropped += 1;
+                        tracing::warn!(
+                            imagery = p.imagery.code,
+                            jaw = p.jaw.code,
+                            "unknown OpenViBE stimulation codes"
+                        );
+                        continue;
+                    };
+                    let _ = engine.handle(
+                        t,
+                        Event::Labels {
+                            pair: LabelPair {
+                                imagery: if sign > 0 {
+                                    ImageryClass::Imagery
+                                } else {
+                                    ImageryClass::Rest
+                                },
+                                imagery_probability: None,
+                                clench,
+                                jaw_probability: None,
+                            },
+                            t_window_end_secs: None,
+                        },
+                        out,
+                    );
+                }
+                HwEvent::OpenVibe(OpenVibeEvent::Unpaired(u)) => {
+                    self.dropped += 1;
+                    tracing::debug!(?u, "OpenViBE frame without partner");
+                }
+                HwEvent::OpenVibe(other) => tracing::info!(event = ?other, "OpenViBE"),
+            }
+        }
+        if let Some(s) = latest_pose {
+            let p = s.pose_in_base;
+            let _ = engine.handle(
+                t,
+                Event::Pose {
+                    pose: Pose {
+                        x_m: p[0],
+                        y_m: p[1],
+                        theta_rad: p[2],
+                    },
+                    velocity: s.velocity_in_base.map(|v| [v[0], v[1], v[2]]),
+                },
+                out,
+            );
+        }
+        if let Some(r) = self.replay.as_mut() {
+            let t0 = *r.t0.get_or_insert(t);
+            let period = 1.0 / DECODER_RATE_HZ;
+            loop {
+                let k = r.lap * r.frames.len() as u64 + r.next as u64;
+                let ts = t0 + k as f64 * period;
+                if ts > t + 1e-12 {
+                    break;
+                }
+                frames.push((ts, r.frames[r.next]));
+                r.next += 1;
+                if r.next == r.frames.len() {
+                    if !r.loop_playback {
+                        self.replay = None;
+                        break;
+                    }
+                    r.next = 0;
+                    r.lap += 1;
+                }
+            }
+        }
+        if let Some((t_first, _)) = frames.first().copied() {
+            let samples: Vec<Frame> = frames.iter().map(|(_, f)| *f).collect();
+            let ev = Event::Eeg {
+                t_first_sample_secs: t_first,
+                samples: &samples,
+            };
+            if engine.handle(t, ev, out).is_ok() {
+                eeg.extend(frames);
+            }
+        }
+    }
+
+    /// Sends the Engine's actuation and make-safe outputs to the servos.
+    pub fn apply(&mut self, outputs: &[Output]) {
+        let Some(m) = self.motors.as_ref() else {
+            return;
+        };
+        for o in outputs {
+            match o {
+                Output::Actuation { phi_rad, .. }
+                    if !self.motors_stopped && m.try_goal(*phi_rad).is_err() =>
+                {
+                    self.dropped += 1;
+                }
+                Output::MakeSafe { .. } => m.estop(),
+                _ => {}
+            }
+        }
+    }
+}
+
+impl LslFrontEnd {
+    fn convert(&mut self, c: &softbci_hardware::lsl::EegChunk, out: &mut Vec<(f64, Frame)>) {
+        let ch = c.channels.max(1);
+        for (i, ts_lsl) in c.timestamps_secs.iter().enumerate() {
+            let row = &c.samples[i * ch..(i + 1) * ch];
+            let frame: Frame = match &self.montage {
+                Some(m) => {
+                    let mut f = [0.0; 3];
+                    for (k, &(p, n)) in m.pairs().iter().enumerate().take(3) {
+                        f[k] = (f64::from(row[p]) - f64::from(row[n])) * self.scale_to_uv;
+                    }
+                    f
+                }
+                None => [
+                    f64::from(row[0]) * self.scale_to_uv,
+                    f64::from(row.get(1).copied().unwrap_or(0.0)) * self.scale_to_uv,
+                    f64::from(row.get(2).copied().unwrap_or(0.0)) * self.scale_to_uv,
+                ],
+            };
+            let t_engine = ts_lsl - self.clock_offset_secs;
+            match self.resampler.as_mut() {
+                None => out.push((t_engine, frame)),
+                Some(r) => {
+                    let anchor = *self.anchor.get_or_insert(t_engine - self.delay_secs);
+                    let emitted = &mut self.emitted;
+                    r.push_frame(&frame, |y| {
+                        let ts = anchor + *emitted as f64 / DECODER_RATE_HZ;
+                        *emitted += 1;
+                        out.push((ts, [y[0], y[1], y[2]]));
+                    });
+                }
+            }
+        }
+    }
+}
