@@ -1,0 +1,173 @@
+// The participant's view of the robot, as the original renderer drew it (spec §(d)): a 400×400 px
+// image at 2040.8 px/m with the origin at the top centre, x mirrored, y growing down the hanging
+// robot. Here the same picture is drawn into a square of side S = min(width, height) centred on
+// any canvas, and every pixel size of the original (rod width 18 px, attractor 27 px, …) is
+// scaled by S/400 so a projector shows what the participants of the paper saw.
+//
+// Unlike the original (which truncated to integer pixels), positions stay fractional: canvas
+// anti-aliasing then makes a 0.2 mm attractor step (0.41 px of the original) visible.
+
+/** Colours of the original with `invert_colors` on (the palette the lab used), as CSS. */
+export const COLOURS = Object.freeze({
+  background: "#000000",
+  workspace: "rgb(70,70,70)",
+  robot: "#0000ff", // rods and platform: BGR (255,0,0)
+  goal: "#ff0000",
+  attractor: "rgb(3,128,82)", // BGR (82,128,3)
+  endEffector: "#ffffff",
+  axis: "#ffffff",
+});
+
+/** Pixel sizes of the original 400×400 image (scaled by S/400 when drawn). */
+export const SIZES_PX = Object.freeze({
+  image: 400,
+  rodWidth: 18,
+  goalRadius: 16,
+  attractorSide: 27, // (u−13, v−13)…(u+13, v+13) inclusive
+  eeRadius: 11,
+  axisOrigin: 25,
+  axisLength: 15,
+  axisWidth: 3,
+  axisTip: 0.3,
+});
+
+/**
+ * The base-frame → canvas-pixel transform for a canvas of `w`×`h` device pixels.
+ * @param {import("./protocol.js").ViewSettings} view
+ * @param {number} w
+ * @param {number} h
+ */
+export function screenFromBase(view, w, h) {
+  const side = Math.min(w, h);
+  const ox = (w - side) / 2;
+  const oy = (h - side) / 2;
+  const ppm = side / (2 * view.half_extent_m);
+  const sx = view.mirror_x ? -1 : 1;
+  const sy = view.base_at_top ? 1 : -1;
+  const v0 = view.base_at_top ? oy : oy + side;
+  return {
+    /** Scale of the original's pixel sizes. */
+    k: side / SIZES_PX.image,
+    ppm,
+    ox,
+    oy,
+    side,
+    /** @param {[number, number]} p base frame, m → [u, v] canvas px */
+    apply: (p) => [ox + side / 2 + sx * p[0] * ppm, v0 + sy * p[1] * ppm],
+    /** Screen direction (unit, v down) of +x or +y of the base frame. */
+    axisDirection: (axis) => (axis === "x" ? [sx, 0] : [0, sy]),
+  };
+}
+
+function polygon(ctx, t, points) {
+  ctx.beginPath();
+  points.forEach((p, i) => {
+    const [u, v] = t.apply(p);
+    if (i === 0) ctx.moveTo(u, v);
+    else ctx.lineTo(u, v);
+  });
+}
+
+function arrow(ctx, x0, y0, x1, y1, tip) {
+  // OpenCV's arrowedLine: a line plus two barbs at ±45° of length tip·|line|.
+  const len = Math.hypot(x1 - x0, y1 - y0);
+  const a = Math.atan2(y1 - y0, x1 - x0);
+  const b = tip * len;
+  ctx.beginPath();
+  ctx.moveTo(x0, y0);
+  ctx.lineTo(x1, y1);
+  ctx.moveTo(x1 + b * Math.cos(a + Math.PI * 0.75), y1 + b * Math.sin(a + Math.PI * 0.75));
+  ctx.lineTo(x1, y1);
+  ctx.lineTo(x1 + b * Math.cos(a - Math.PI * 0.75), y1 + b * Math.sin(a - Math.PI * 0.75));
+  ctx.stroke();
+}
+
+/**
+ * Draws one frame in the original's order: background, workspace, left rod, right rod,
+ * platform, goal, attractor, end effector, axis arrows.
+ * @param {CanvasRenderingContext2D} ctx
+ * @param {number} w canvas width, device px
+ * @param {number} h canvas height, device px
+ * @param {import("./protocol.js").Scene|null} scene
+ * @param {import("./protocol.js").StateFrame|null} frame
+ */
+export function drawView(ctx, w, h, scene, frame) {
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.fillStyle = COLOURS.background;
+  ctx.fillRect(0, 0, w, h);
+  if (!scene) return null;
+  const t = screenFromBase(scene.view, w, h);
+  const k = t.k;
+
+  const ws = scene.view.polynomial_workspace ? scene.workspace_polynomial_m : scene.workspace_m;
+  if (ws.length > 2) {
+    polygon(ctx, t, ws);
+    ctx.closePath();
+    ctx.fillStyle = COLOURS.workspace;
+    ctx.fill();
+  }
+  if (!frame) return t;
+
+  const robot = frame.robot;
+  if (robot) {
+    ctx.strokeStyle = COLOURS.robot;
+    ctx.lineWidth = SIZES_PX.rodWidth * k;
+    ctx.lineJoin = "round";
+    ctx.lineCap = "round"; // OpenCV's thick polylines end in round caps
+    for (const rod of robot.rods_m) {
+      polygon(ctx, t, rod);
+      ctx.stroke();
+    }
+    const [pw, ph] = scene.robot.platform_size_m;
+    const c = Math.cos(robot.platform_theta_rad);
+    const s = Math.sin(robot.platform_theta_rad);
+    const [cx, cy] = robot.platform_center_m;
+    // Corners in the base frame, so mirroring and flipping come from the same transform.
+    const corners = [[-1, -1], [1, -1], [1, 1], [-1, 1]].map(([a, b]) => {
+      const lx = (a * pw) / 2;
+      const ly = (b * ph) / 2;
+      return [cx + c * lx - s * ly, cy + s * lx + c * ly];
+    });
+    polygon(ctx, t, corners);
+    ctx.closePath();
+    ctx.fillStyle = COLOURS.robot;
+    ctx.fill();
+  }
+
+  if (frame.goal_m) {
+    const [u, v] = t.apply(frame.goal_m);
+    ctx.beginPath();
+    ctx.arc(u, v, SIZES_PX.goalRadius * k, 0, 2 * Math.PI);
+    ctx.fillStyle = COLOURS.goal;
+    ctx.fill();
+  }
+
+  {
+    const [u, v] = t.apply(frame.attractor_m);
+    const a = SIZES_PX.attractorSide * k;
+    ctx.fillStyle = COLOURS.attractor;
+    ctx.fillRect(u - a / 2, v - a / 2, a, a);
+  }
+
+  if (robot) {
+    const [u, v] = t.apply(robot.ee_m);
+    ctx.beginPath();
+    ctx.arc(u, v, SIZES_PX.eeRadius * k, 0, 2 * Math.PI);
+    ctx.fillStyle = COLOURS.endEffector;
+    ctx.fill();
+  }
+
+  if (frame.axis === "x" || frame.axis === "y") {
+    const x0 = t.ox + SIZES_PX.axisOrigin * k;
+    const y0 = t.oy + SIZES_PX.axisOrigin * k;
+    const l = SIZES_PX.axisLength * k;
+    const [dx, dy] = frame.axis === "x" ? [l, 0] : [0, l];
+    ctx.strokeStyle = COLOURS.axis;
+    ctx.lineWidth = SIZES_PX.axisWidth * k;
+    ctx.lineCap = "butt";
+    ctx.lineJoin = "miter";
+    arrow(ctx, x0, y0, x0 + dx, y0 + dy, SIZES_PX.axisTip);
+    arrow(ctx, x0, y0, x0 - dx, y0 - dy, SIZES_PX.axisTip);
+  }
+  return t;
+}
