@@ -15,6 +15,7 @@ use tokio_util::sync::CancellationToken;
 use tower::ServiceExt;
 
 const TOKEN: &str = "test-token-0123456789";
+static RIGS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
 struct Rig {
     state: AppState,
@@ -34,7 +35,13 @@ impl Drop for Rig {
 fn rig() -> Rig {
     let cfg =
         Config::from_layers(Some(("[sources]\nparticipant = \"label\"\n", "test.toml"))).unwrap();
-    let settings = cfg.validate().unwrap();
+    let mut settings = cfg.validate().unwrap();
+    // Sessions record into a fresh temporary folder, never into the source tree.
+    settings.recordings = std::env::temp_dir().join(format!(
+        "softbci-http-{}-{}",
+        std::process::id(),
+        RIGS.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    ));
     let shutdown = CancellationToken::new();
     let (live, thread) = softbci_server::startup::start(&settings, shutdown.clone()).unwrap();
     Rig {
