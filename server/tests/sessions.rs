@@ -236,3 +236,71 @@ async fn calibrate_train_accept_and_drive_then_replay_identically() {
     assert_eq!(report.replayed_labels, report.recorded_labels, "{report:?}");
     assert_eq!(report.mismatches, 0, "{report:?}");
 }
+
+fn python() -> String {
+    std::env::var("SOFTBCI_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_recording_opens_unchanged_in_mne() {
+    let rig = rig("mne", SPED_UP_SIGNAL);
+    let (s, info) = call(
+        &rig,
+        "POST",
+        "/api/sessions",
+        Some(r#"{"kind":"imagery_calibration","trials_per_class":3,"seed":9}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{info}");
+    let folder = info["folder"].as_str().unwrap().to_owned();
+    wait_until_done(&rig, &folder, Duration::from_secs(60)).await;
+    let dir = rig.dir.join(&folder);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["status"], "complete");
+    let samples = manifest["eeg"]["samples"].as_u64().unwrap();
+    // Our own reader: the three derivations and the cues.
+    let edf = softbci_hardware::edf::read_edf(dir.join("eeg.edf")).unwrap();
+    let fc3 = edf.signal("EEG FC3-CP3").unwrap();
+    assert_eq!(fc3.fs_hz, 125.0);
+    assert!(fc3.samples.len() as u64 >= samples);
+    let cues = edf.annotations.iter().filter(|a| a.text.starts_with("cue/")).count();
+    assert_eq!(cues, 6);
+    // MNE, unchanged.
+    let script = format!(
+        r#"
+import json, mne
+raw = mne.io.read_raw_edf(r"{}", preload=True, verbose="error")
+d = raw.get_data(picks=[0]) * 1e6
+print(json.dumps({{
+  "ch_names": raw.ch_names, "sfreq": float(raw.info["sfreq"]), "n_times": int(raw.n_times),
+  "first": [float(x) for x in d[0][:5]],
+  "cues": sorted(str(a) for a in raw.annotations.description if str(a).startswith("cue/")),
+}}))
+"#,
+        dir.join("eeg.edf").display()
+    );
+    let out = std::process::Command::new(python())
+        .args(["-c", &script])
+        .output()
+        .expect("python runs (scripts/test installs MNE; set SOFTBCI_PYTHON)");
+    assert!(
+        out.status.success(),
+        "MNE could not read the recording: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        v["ch_names"],
+        serde_json::json!(["EEG FC3-CP3", "EEG FCz-CPz", "EEG FC4-CP4"])
+    );
+    assert_eq!(v["sfreq"], 125.0);
+    assert!(v["n_times"].as_u64().unwrap() >= samples);
+    let cues: Vec<String> = serde_json::from_value(v["cues"].clone()).unwrap();
+    assert_eq!(cues.iter().filter(|c| *c == "cue/rest").count(), 3);
+    assert_eq!(cues.iter().filter(|c| *c == "cue/imagery").count(), 3);
+    // The same microvolts as our reader (MNE scales to volts; 1e-9 µV slack for the round trip).
+    for (a, b) in v["first"].as_array().unwrap().iter().zip(&fc3.samples) {
+        assert!((a.as_f64().unwrap() - b).abs() < 1e-9, "{a} vs {b}");
+    }
+}
