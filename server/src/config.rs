@@ -194,6 +194,8 @@ pub struct SessionConfig {
     pub record: bool,
     /// Train a demo decoder at start (signal-level participant only).
     pub demo_decoder: bool,
+    /// Random goals for the simulated participant in free control, s (0: off).
+    pub demo_goal_secs: f64,
 }
 
 /// Validated settings the rest of the server sees.
@@ -219,6 +221,8 @@ pub struct Settings {
     pub record: bool,
     /// Train a demo decoder at start.
     pub demo_decoder: bool,
+    /// Demo goal period, s (0: off).
+    pub demo_goal_secs: f64,
     /// The effective configuration as JSON, token removed (stored in session manifests).
     pub effective_json: serde_json::Value,
     /// Projection view.
@@ -609,6 +613,11 @@ impl Config {
             clock_speed,
             record: self.session.record,
             demo_decoder: self.session.demo_decoder,
+            demo_goal_secs: if self.session.demo_goal_secs.is_finite() {
+                self.session.demo_goal_secs.max(0.0)
+            } else {
+                return Err(invalid("session.demo_goal_secs", "must be finite"));
+            },
             effective_json: self.effective_json(),
             bind,
             recordings: self.server.recordings.clone(),

@@ -130,6 +130,9 @@ pub struct LiveConfig {
     pub settings_json: serde_json::Value,
     /// Devices (servos, mocap, EEG and label streams).
     pub sources: crate::sources::Sources,
+    /// In free control with the simulated participant and no goal from the operator, show a new
+    /// random goal every this many seconds (0 = never) so a demo console has something to do.
+    pub demo_goal_secs: f64,
 }
 
 /// Handles to a running control loop.
@@ -308,6 +311,9 @@ pub fn spawn(
         config,
         last_record_snapshot: f64::NEG_INFINITY,
         pending_stop: None,
+        demo_goal_next: 0.0,
+        operator_goal: false,
+        demo_rng: softbci_core::rng::Rng::seed_from_u64(0x5eed_0f_d3_0),
     };
     let mut boot = Vec::new();
     if let Some((d, source)) = lp.config.decoder.clone() {
@@ -386,6 +392,10 @@ struct ControlLoop {
     last_record_snapshot: f64,
     /// A stop request waiting for this tick's outputs to be recorded.
     pending_stop: Option<oneshot::Sender<Result<Manifest, SessionError>>>,
+    /// Demo goals: next change time, and whether the operator has taken over the goal.
+    demo_goal_next: f64,
+    operator_goal: bool,
+    demo_rng: softbci_core::rng::Rng,
 }
 
 impl ControlLoop {
@@ -421,6 +431,7 @@ impl ControlLoop {
             self.out.clear();
             self.drain_requests(t);
             self.eeg.clear();
+            self.demo_goal(t);
             self.devices
                 .poll(t, &mut self.engine, &mut self.out, &mut self.eeg);
             match self.world.as_mut() {
@@ -477,6 +488,9 @@ impl ControlLoop {
         while let Ok(req) = self.requests.try_recv() {
             match req {
                 Request::Engine { command, reply } => {
+                    if matches!(command, Command::SetGoal(_)) {
+                        self.operator_goal = true;
+                    }
                     let mut out = std::mem::take(&mut self.out);
                     let result = self.engine.handle(t, Event::Command(command), &mut out);
                     self.out = out;
@@ -516,6 +530,41 @@ impl ControlLoop {
                 Request::Model { reply } => {
                     let _ = reply.send(self.model.clone());
                 }
+            }
+        }
+    }
+
+    /// A new random goal inside the workspace for the simulated participant (see
+    /// [`LiveConfig::demo_goal_secs`]).
+    fn demo_goal(&mut self, t: f64) {
+        let free = self.session.as_ref().is_some_and(|s| s.protocol == "free_control");
+        if !free {
+            self.operator_goal = false;
+        }
+        if self.config.demo_goal_secs <= 0.0
+            || !free
+            || self.operator_goal
+            || self.world.is_none()
+            || self.config.world.level == softbci_core::sim::world::ParticipantLevel::None
+            || t < self.demo_goal_next
+        {
+            return;
+        }
+        self.demo_goal_next = t + self.config.demo_goal_secs;
+        let ws = self.engine.workspace();
+        let (lo, hi) = ws.bounds();
+        for _ in 0..100 {
+            let p = [
+                self.demo_rng.uniform_in(lo[0], hi[0]),
+                self.demo_rng.uniform_in(lo[1], hi[1]),
+            ];
+            // Well inside: at least 3 mm from the boundary.
+            let v = softbci_core::model::Vec2::from(p);
+            if ws.contains(&v) && (ws.nearest_boundary_point(&v) - v).norm() > 0.003 {
+                let _ = self
+                    .engine
+                    .handle(t, Event::Command(Command::SetGoal(Some(p))), &mut self.out);
+                return;
             }
         }
     }
