@@ -44,6 +44,15 @@ struct ServeArgs {
     /// Simulated participant: `label`, `signal` or `none` (overrides `sources.participant`).
     #[arg(long, value_name = "LEVEL")]
     participant: Option<String>,
+    /// Robot: `sim` or `dynamixel` (overrides `sources.robot`).
+    #[arg(long, value_name = "ROBOT")]
+    robot: Option<String>,
+    /// Pose source: `sim` or `natnet` (overrides `sources.pose`).
+    #[arg(long, value_name = "POSE")]
+    pose: Option<String>,
+    /// EEG source: `simulated`, `replay`, `lsl`, `openvibe` or `none` (overrides `sources.eeg`).
+    #[arg(long, value_name = "EEG")]
+    eeg: Option<String>,
 }
 
 #[tokio::main]
@@ -62,6 +71,15 @@ async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let mut config = Config::load(args.config.as_deref())?;
     if let Some(p) = args.participant {
         config.sources.participant = p;
+    }
+    if let Some(r) = args.robot {
+        config.sources.robot = r;
+    }
+    if let Some(p) = args.pose {
+        config.sources.pose = p;
+    }
+    if let Some(e) = args.eeg {
+        config.sources.eeg = e;
     }
     let mut settings = config.validate()?;
     if let Some(bind) = args.bind {

@@ -173,6 +173,12 @@ pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> 
         }
     }
     let mut config = DecoderConfig::paper();
+    // Graz timing: fixation 3 s before the cue, imagery until 5 s after it. ERD/ERS is shown
+    // over the whole trial against the fixation period (the paper's Fig. 3).
+    config.erds.span_start_secs = -3.0;
+    config.erds.span_end_secs = 5.0;
+    config.erds.baseline_start_secs = -3.0;
+    config.erds.baseline_end_secs = 0.0;
     match req.lda.as_deref() {
         None | Some("plain") => {}
         Some("shrinkage") => config.lda = LdaKind::LedoitWolf,
