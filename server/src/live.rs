@@ -537,7 +537,10 @@ impl ControlLoop {
     /// A new random goal inside the workspace for the simulated participant (see
     /// [`LiveConfig::demo_goal_secs`]).
     fn demo_goal(&mut self, t: f64) {
-        let free = self.session.as_ref().is_some_and(|s| s.protocol == "free_control");
+        let free = self
+            .session
+            .as_ref()
+            .is_some_and(|s| s.protocol == "free_control");
         if !free {
             self.operator_goal = false;
         }
@@ -561,9 +564,9 @@ impl ControlLoop {
             // Well inside: at least 3 mm from the boundary.
             let v = softbci_core::model::Vec2::from(p);
             if ws.contains(&v) && (ws.nearest_boundary_point(&v) - v).norm() > 0.003 {
-                let _ = self
-                    .engine
-                    .handle(t, Event::Command(Command::SetGoal(Some(p))), &mut self.out);
+                let _ =
+                    self.engine
+                        .handle(t, Event::Command(Command::SetGoal(Some(p))), &mut self.out);
                 return;
             }
         }

@@ -264,7 +264,11 @@ async fn a_session_recording_opens_unchanged_in_mne() {
     let fc3 = edf.signal("EEG FC3-CP3").unwrap();
     assert_eq!(fc3.fs_hz, 125.0);
     assert!(fc3.samples.len() as u64 >= samples);
-    let cues = edf.annotations.iter().filter(|a| a.text.starts_with("cue/")).count();
+    let cues = edf
+        .annotations
+        .iter()
+        .filter(|a| a.text.starts_with("cue/"))
+        .count();
     assert_eq!(cues, 6);
     // MNE, unchanged.
     let script = format!(
