@@ -313,7 +313,7 @@ pub fn spawn(
         pending_stop: None,
         demo_goal_next: 0.0,
         operator_goal: false,
-        demo_rng: softbci_core::rng::Rng::seed_from_u64(0x5eed_0f_d3_0),
+        demo_rng: softbci_core::rng::Rng::seed_from_u64(0x5eed_0fd3),
     };
     let mut boot = Vec::new();
     if let Some((d, source)) = lp.config.decoder.clone() {
