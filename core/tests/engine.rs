@@ -564,3 +564,34 @@ fn label_participants_with_other_error_models_still_run() {
     run(&mut e, &mut w, 0, 100);
     assert!(e.snapshot().counters.labels > 30);
 }
+
+#[test]
+fn the_simulated_participant_follows_cues_independent_of_the_step_size() {
+    // A loaded live loop steps the world at uneven, coarse intervals; the participant's response
+    // to the cues must not depend on that (it follows the cue schedule sample by sample).
+    let mut accuracies = Vec::new();
+    for dt in [DT, 0.25] {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let mut w = world(ParticipantLevel::Signal, 21);
+        let config = GrazConfig {
+            trials_per_class: 20,
+            ..GrazConfig::default()
+        };
+        let (rec, _) =
+            simulated_calibration(&mut e, &mut w, 0.0, dt, GrazKind::Imagery, config, 1).unwrap();
+        let (_, report) = decode::train(&[rec], &DecoderConfig::paper()).unwrap();
+        accuracies.push(
+            report
+                .imagery
+                .unwrap()
+                .trialwise_cv
+                .window_metrics
+                .balanced_accuracy,
+        );
+    }
+    assert!(accuracies.iter().all(|a| *a > 0.75), "{accuracies:?}");
+    assert!(
+        (accuracies[0] - accuracies[1]).abs() < 0.05,
+        "{accuracies:?}"
+    );
+}

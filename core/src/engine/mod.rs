@@ -1833,6 +1833,29 @@ impl Engine {
         }
     }
 
+    /// During a calibration run: the class whose task period (cue onset to trial end) contains
+    /// `t_secs`, and its cue onset — what a participant watching a perfectly timed cue screen
+    /// would be doing at that instant. Simulated participants use it per EEG sample so their
+    /// timing does not depend on the control tick.
+    pub fn calibration_task_at(
+        &self,
+        t_secs: f64,
+    ) -> Option<(crate::experiment::graz::CueClass, f64)> {
+        let Some(ActiveProtocol {
+            running: Running::Calibration(run),
+            ..
+        }) = self.protocol.as_ref()
+        else {
+            return None;
+        };
+        let s = run.schedule();
+        let rel = t_secs - run.t0_secs();
+        let i = s.trials.partition_point(|tr| tr.cue_secs <= rel);
+        let tr = s.trials.get(i.checked_sub(1)?)?;
+        (rel < tr.start_secs + s.config.trial_secs)
+            .then_some((tr.class, run.t0_secs() + tr.cue_secs))
+    }
+
     /// Clears the latency histograms (e.g. at the start of a session).
     pub fn reset_latency(&mut self) {
         self.lat_e2e.clear();

@@ -14,7 +14,8 @@ use crate::experiment::graz::CueClass;
 use crate::model::{HsaParams, Vec2, Vec3};
 use crate::sim::SimError;
 use crate::sim::participant::{
-    EEG_RATE_HZ, LabelParticipant, LabelParticipantConfig, SignalConfig, SignalParticipant, View,
+    EEG_RATE_HZ, Intent, LabelParticipant, LabelParticipantConfig, SignalConfig, SignalParticipant,
+    View,
 };
 use crate::sim::plant::{ExternalForce, NoForce, Plant, PlantConfig, PlantState};
 
@@ -236,7 +237,14 @@ impl SimWorld {
             Participant::Label(p) => {
                 while self.next_label_t <= t_secs + 1e-12 {
                     let t_label = self.next_label_t;
-                    let pair = p.label(t_label, pview, cue);
+                    let task = engine.calibration_task_at(t_label).map(|(class, onset)| {
+                        if t_label - onset >= self.config.cue_reaction_secs {
+                            class
+                        } else {
+                            CueClass::Rest
+                        }
+                    });
+                    let pair = p.label(t_label, pview, task.or(cue));
                     info.labels += 1;
                     let ev = Event::Labels {
                         pair,
@@ -253,7 +261,22 @@ impl SimWorld {
                 p.observe(t_secs, pview, cue);
                 self.eeg.clear();
                 let t_first = self.next_sample_t;
+                let reaction = self.config.cue_reaction_secs;
+                let calibrating = view.task_cue.is_some() || engine.protocol_running();
                 while self.next_sample_t <= t_secs + 1e-12 {
+                    // In calibration the participant follows the cue screen sample by sample
+                    // (cue onset + reaction time), independent of how often the world is stepped.
+                    if calibrating {
+                        let ts = self.next_sample_t;
+                        match engine.calibration_task_at(ts) {
+                            Some((class, onset)) if ts - onset >= reaction => {
+                                p.set_intent(Intent::for_cue(class));
+                            }
+                            Some(_) => p.set_intent(Intent::Rest),
+                            None if view.task_cue.is_some() => p.set_intent(Intent::Rest),
+                            None => {}
+                        }
+                    }
                     let mut f = p.sample();
                     if let Some(range) = self.config.eeg_edf_range_uv {
                         for v in &mut f {
