@@ -7,6 +7,7 @@
 
 pub mod config;
 pub mod evaluate;
+pub mod experiment;
 pub mod http;
 pub mod live;
 pub mod record;

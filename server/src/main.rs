@@ -25,6 +25,8 @@ enum Command {
     Evaluate(Box<softbci_server::evaluate::EvaluateArgs>),
     /// Replay a recorded session through the Engine and compare its labels with the live run.
     Replay(softbci_server::replay::ReplayArgs),
+    /// Run the paper's experiments in simulation (setpoint, privileged, adl) or fit the participant.
+    Experiment(Box<softbci_server::experiment::ExperimentArgs>),
 }
 
 #[derive(Debug, Default, clap::Args)]
@@ -64,6 +66,7 @@ async fn main() -> anyhow::Result<()> {
         Command::Serve(args) => serve(args).await,
         Command::Evaluate(args) => softbci_server::evaluate::run(*args),
         Command::Replay(args) => softbci_server::replay::run(args),
+        Command::Experiment(args) => softbci_server::experiment::run(*args),
     }
 }
 

@@ -1,6 +1,8 @@
 //! Helpers for softbci's end-to-end tests (`tests/e2e.rs`): start the console on a loopback
 //! port with the simulated robot, find the shared reference data, drive a real browser.
 
+pub mod browser;
+
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
@@ -39,10 +41,23 @@ impl Console {
     /// # Panics
     /// If the configuration is invalid or the port cannot be bound (a test failure).
     pub async fn start(overlay: &str) -> Self {
+        Self::start_with(overlay, |_| {}).await
+    }
+
+    /// Like [`Console::start`], with `adjust` applied to the validated settings (to hand the
+    /// console devices that TOML cannot name, e.g. the servo emulator's pty).
+    ///
+    /// # Panics
+    /// If the configuration is invalid or the port cannot be bound (a test failure).
+    pub async fn start_with(
+        overlay: &str,
+        adjust: impl FnOnce(&mut softbci_server::config::Settings),
+    ) -> Self {
         let mut settings = Config::from_layers(Some((overlay, "e2e.toml")))
             .expect("e2e config parses")
             .validate()
             .expect("e2e config validates");
+        adjust(&mut settings);
         // Every console records into its own fresh folder.
         let recordings = std::env::temp_dir().join(format!(
             "softbci-e2e-{}-{}",
@@ -101,3 +116,5 @@ impl Console {
         }
     }
 }
+
+pub mod reliability;

@@ -3,4 +3,9 @@
 // Test code: a failed unwrap is a failed test, which is what we want.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod browser;
 mod console;
+mod faults_eeg;
+mod faults_input;
+mod faults_robot;
+mod security;

@@ -142,7 +142,7 @@ async function refreshSessions() {
   const table = byId("sessions");
   table.replaceChildren(
     el("tr", {}, ["train", "folder", "kind", "status", "started (UTC)", "length", "cues", "note"].map((h) => el("th", { text: h }))),
-    list.map((s) => {
+    ...list.map((s) => {
       const c = classifierOf(s.kind);
       const box = c ? el("input", { type: "checkbox", "data-folder": s.folder, "data-classifier": c,
         checked: ticked[c].has(s.folder), disabled: s.status === "recording",
@@ -325,7 +325,7 @@ const plots = [
     { name: "φ1 servo", colour: "#2e6fbf", get: (f) => f.phi_present_rad?.[0] },
     { name: "φ2 servo", colour: "#b36b1f", get: (f) => f.phi_present_rad?.[1] },
   ] }),
-  new TimePlot(byId("plot-labels"), { unit: "P(positive) · label", yRange: [-0.05, 1.05], series: [
+  new TimePlot(byId("plot-labels"), { unit: "classifiers", yRange: [-0.05, 1.05], series: [
     { name: "P(imagery)", colour: "#ff9f43", get: (f) => f.imagery?.probability },
     { name: "P(clench)", colour: "#ff5f7e", get: (f) => f.jaw?.probability },
     { name: "imagery label", colour: "#ffd24d", style: "dots", get: (f) => (f.imagery ? (f.imagery.positive ? 1 : 0) : null) },
@@ -390,7 +390,7 @@ function showQuality(f) {
     el("td", { text: fmt(q.emg_uv, 1) }),
     el("td", { text: [q.flat ? "FLAT" : null, q.railing ? "RAILING" : null].filter(Boolean).join(" ") || "ok" })));
   byId("quality").replaceChildren(
-    el("tr", {}, ["", "derivation", "RMS, µV", "line ratio", "EMG, µV", "channel"].map((h) => el("th", { text: h }))), rows);
+    el("tr", {}, ["", "derivation", "RMS, µV", "line ratio", "EMG, µV", "channel"].map((h) => el("th", { text: h }))), ...rows);
   const worst = f.quality.reduce((w, q) => (LIGHT_RANK[q.status] > LIGHT_RANK[w] ? q.status : w), "unknown");
   byId("quality-light").className = `light ${worst}`;
 }

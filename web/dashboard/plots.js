@@ -145,9 +145,12 @@ export class TimePlot {
       ctx.fillText(label, x, 11);
       x += ctx.measureText(label).width + 12;
     });
-    ctx.fillStyle = "#888";
-    ctx.textAlign = "right";
-    ctx.fillText(this.unit, W - R, 11);
+    // The unit goes top right unless the legend already reaches there.
+    if (x + ctx.measureText(this.unit).width < W - R) {
+      ctx.fillStyle = "#888";
+      ctx.textAlign = "right";
+      ctx.fillText(this.unit, W - R, 11);
+    }
   }
 }
 

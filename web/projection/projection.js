@@ -3,10 +3,12 @@
 //
 // Keyboard baseline: when the operator has enabled keyboard mode (snapshot.keyboard) and this
 // browser holds the operator token (the dashboard's login), arrow keys move the attractor and
-// space switches the axis. Arrows act by their direction ON SCREEN: the active axis' screen
-// direction (which depends on mirror_x / base_at_top) decides whether an arrow means the
-// positive or the negative base-frame direction, so "right" always moves the square right;
-// arrows across the active axis do nothing. A held arrow repeats at 50 Hz.
+// space switches the axis. A held arrow repeats at 50 Hz.
+//
+// The Engine's keys live in the original's screen frame: `positive` moves the attractor along
+// base −x (axis x) or −y (axis y), which is right / up on the original mirrored, hanging view.
+// The page sends whichever key moves the square in the arrow's direction ON THIS screen, so the
+// arrows stay right with any mirror_x / base_at_top; arrows across the active axis do nothing.
 
 import { openStream } from "/js/socket.js";
 import { post, token } from "/js/api.js";
@@ -90,8 +92,9 @@ function send(key) {
 function arrowMeaning(code) {
   const dir = ARROWS[code];
   if (!dir || !frame) return null;
+  // Screen direction of `positive` = screen direction of base −axis.
   const [ax, ay] = screenFromBase(scene.view, 1, 1).axisDirection(frame.axis);
-  const dot = dir[0] * ax + dir[1] * ay;
+  const dot = -(dir[0] * ax + dir[1] * ay);
   return dot > 0 ? "positive" : dot < 0 ? "negative" : null;
 }
 
@@ -145,10 +148,15 @@ window.softbciProjection = {
   get scene() { return scene; },
   get framesDrawn() { return drawn.count; },
   get keysSent() { return sent; },
+  get keysInFlight() { return inFlight; },
   get keyboardActive() { return keyboardActive(); },
   attractorPx: () => px((f) => f.attractor_m),
   eePx: () => px((f) => f.robot?.ee_m),
   goalPx: () => px((f) => f.goal_m),
+  /** Canvas pixel of any base-frame point, m. */
+  toPx: (p) => drawn.t?.apply(p) ?? null,
   /** Scale of the original's pixel sizes on this canvas (S/400). */
   scale: () => drawn.t?.k ?? null,
+  /** Canvas pixels per metre. */
+  ppm: () => drawn.t?.ppm ?? null,
 };

@@ -3,8 +3,12 @@
 //! - [`IntentPolicy`]: what a cooperative participant tries to do, given what the projection
 //!   shows: drive the attractor toward the goal along the active axis (imagery → +1, rest → −1
 //!   in the screen frame) and clench the jaw to switch axes when the other axis needs it.
+//!   Its perception is limited (`tolerance_m`: an on-axis error below it looks like "there"), it
+//!   reacts with a delay, and it can have attention lapses (periods of no imagery).
 //! - [`LabelParticipant`]: the classifiers' outputs for that intent, with per-classifier accuracy
-//!   and temporally correlated (bursty) errors — what OpenViBE would have sent.
+//!   and temporally correlated (bursty) errors — what OpenViBE would have sent — plus calibrated
+//!   class probabilities (a Gaussian score model: wrong labels are less confident on average, as
+//!   with a real LDA), so the probability dead band has something to work on.
 //! - [`SignalParticipant`]: synthetic 3-derivation EEG at 125 Hz for that intent — mu/beta ERD on
 //!   the contralateral derivation during right-hand imagery, broadband EMG while clenching, eye
 //!   blinks, mains interference and 1/f background — so the real decoder produces the labels.
@@ -68,6 +72,11 @@ pub struct PolicyConfig {
     pub reaction_secs: f64,
     /// Longest the participant keeps clenching without the axis changing before giving up, s.
     pub max_clench_secs: f64,
+    /// Mean rate of attention lapses, 1/min (0 = none): during a lapse the participant stops
+    /// steering and rests (no imagery, no clench).
+    pub lapses_per_min: f64,
+    /// Mean length of a lapse, s (exponentially distributed).
+    pub lapse_mean_secs: f64,
 }
 
 impl Default for PolicyConfig {
@@ -78,6 +87,8 @@ impl Default for PolicyConfig {
             eager_switch_per_s: 0.0,
             reaction_secs: 0.4,
             max_clench_secs: 6.0,
+            lapses_per_min: 0.0,
+            lapse_mean_secs: 5.0,
         }
     }
 }
@@ -88,6 +99,8 @@ impl Default for PolicyConfig {
 pub struct IntentPolicy {
     config: PolicyConfig,
     rng: Rng,
+    lapse_rng: Rng,
+    lapse_until: Option<f64>,
     clench_since: Option<f64>,
     clench_axis: Axis,
     delayed: DelayLine,
@@ -136,9 +149,13 @@ impl DelayLine {
 impl IntentPolicy {
     /// A policy drawing its random decisions from `rng`.
     pub fn new(config: PolicyConfig, rng: Rng) -> Self {
+        // Lapses draw from their own stream so enabling them leaves the other decisions' stream.
+        let lapse_rng = rng.clone().fork(0x1a95e);
         Self {
             config,
             rng,
+            lapse_rng,
+            lapse_until: None,
             clench_since: None,
             clench_axis: Axis::X,
             delayed: DelayLine::new(),
@@ -157,6 +174,11 @@ impl IntentPolicy {
         self.intent
     }
 
+    /// Whether the participant is in an attention lapse.
+    pub fn in_lapse(&self) -> bool {
+        self.lapse_until.is_some()
+    }
+
     /// Observes the view at `t_secs` and decides what to do now.
     pub fn decide(&mut self, t_secs: f64, view: View) -> Intent {
         let dt = self.last_t.map_or(0.0, |last| (t_secs - last).max(0.0));
@@ -166,8 +188,36 @@ impl IntentPolicy {
             .delayed
             .at(t_secs - self.config.reaction_secs)
             .unwrap_or(view);
-        self.intent = self.choose(t_secs, dt, seen);
+        self.intent = if self.lapsing(t_secs, dt) {
+            self.clench_since = None;
+            Intent::Rest
+        } else {
+            self.choose(t_secs, dt, seen)
+        };
         self.intent
+    }
+
+    /// Starts and ends attention lapses (a Poisson process of exponential-length lapses).
+    fn lapsing(&mut self, t: f64, dt: f64) -> bool {
+        let cfg = self.config;
+        if cfg.lapses_per_min <= 0.0 {
+            return false;
+        }
+        if let Some(until) = self.lapse_until {
+            if t < until {
+                return true;
+            }
+            self.lapse_until = None;
+        }
+        if self
+            .lapse_rng
+            .bernoulli((cfg.lapses_per_min / 60.0 * dt).min(1.0))
+        {
+            let len = -cfg.lapse_mean_secs.max(0.0) * (1.0 - self.lapse_rng.uniform()).ln();
+            self.lapse_until = Some(t + len);
+            return true;
+        }
+        false
     }
 
     fn choose(&mut self, t: f64, dt: f64, seen: View) -> Intent {
@@ -250,6 +300,107 @@ impl ErrorProcess {
     }
 }
 
+/// Class probabilities of a calibrated binary classifier whose score is `z ~ N(±μ, 1)` with
+/// `Φ(μ)` = accuracy and posterior `P = 1 / (1 + e^(−2μz))`. Given whether the label is right
+/// (decided by the error process), `z` is drawn from the matching tail, so the labels keep their
+/// error statistics and the probabilities are what a calibrated classifier would report.
+#[derive(Debug, Clone, Copy)]
+struct ScoreModel {
+    mu: f64,
+    /// Φ(−μ): probability mass of the wrong side.
+    wrong_mass: f64,
+}
+
+impl ScoreModel {
+    fn new(accuracy: f64) -> Self {
+        // Accuracies at or below chance carry no information: a score centred on the boundary.
+        let a = accuracy.clamp(0.5, 1.0 - 1e-9);
+        let mu = inv_norm_cdf(a);
+        Self {
+            mu,
+            wrong_mass: norm_cdf(-mu),
+        }
+    }
+
+    /// Probability (≥ 0.5) of the side the label took.
+    fn label_probability(&self, rng: &mut Rng, correct: bool) -> f64 {
+        let u = rng.uniform();
+        // Distance of the score from the decision boundary, drawn from the right or wrong tail.
+        let cdf = if correct {
+            self.wrong_mass + u * (1.0 - self.wrong_mass)
+        } else {
+            u * self.wrong_mass
+        };
+        let z = self.mu + inv_norm_cdf(cdf.clamp(1e-15, 1.0 - 1e-15));
+        1.0 / (1.0 + (-2.0 * self.mu * z.abs()).exp())
+    }
+}
+
+/// Standard normal CDF (Abramowitz & Stegun 7.1.26 on erfc; |error| < 1.5e-7).
+fn norm_cdf(x: f64) -> f64 {
+    let z = x.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erfc = poly * (-z * z).exp();
+    if x >= 0.0 {
+        1.0 - 0.5 * erfc
+    } else {
+        0.5 * erfc
+    }
+}
+
+/// Inverse standard normal CDF (Acklam's rational approximation, relative error < 1.2e-9) for
+/// `p` in (0, 1).
+fn inv_norm_cdf(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    const P_LOW: f64 = 0.024_25;
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < P_LOW {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - P_LOW {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
 /// Settings of the label-level participant. Defaults: the paper's training criteria (75 %
 /// imagery, 85 % jaw), independent errors.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -280,6 +431,26 @@ impl Default for LabelParticipantConfig {
     }
 }
 
+impl LabelParticipantConfig {
+    /// The participant fitted to the paper's setpoint run (6 of 9 steps within 2 mm, 21.5 s mean
+    /// response time) by `softbci experiment fit` over seeds 0..20: the online imagery accuracy
+    /// and the perceptual tolerance (the on-axis error the participant takes for "there", which
+    /// is also the off-axis error that makes them switch axes) were fitted; everything else is as
+    /// in [`Default`]. See `docs/results.md`.
+    pub fn paper_fit() -> Self {
+        let mut p = Self::default();
+        p.imagery.accuracy = PAPER_FIT_IMAGERY_ACCURACY;
+        p.policy.tolerance_m = PAPER_FIT_TOLERANCE_M;
+        p.policy.switch_threshold_m = PAPER_FIT_TOLERANCE_M;
+        p
+    }
+}
+
+/// Fitted online imagery accuracy ([`LabelParticipantConfig::paper_fit`]).
+pub const PAPER_FIT_IMAGERY_ACCURACY: f64 = 0.75;
+/// Fitted perceptual tolerance, m ([`LabelParticipantConfig::paper_fit`]).
+pub const PAPER_FIT_TOLERANCE_M: f64 = 0.0034;
+
 /// Produces one [`LabelPair`] per classifier window from the intent.
 #[derive(Debug, Clone)]
 pub struct LabelParticipant {
@@ -288,6 +459,8 @@ pub struct LabelParticipant {
     rng: Rng,
     imagery_errors: ErrorProcess,
     jaw_errors: ErrorProcess,
+    imagery_score: ScoreModel,
+    jaw_score: ScoreModel,
 }
 
 impl LabelParticipant {
@@ -301,7 +474,14 @@ impl LabelParticipant {
             rng: root.fork(2),
             imagery_errors: ErrorProcess::new(config.imagery),
             jaw_errors: ErrorProcess::new(config.jaw),
+            imagery_score: ScoreModel::new(config.imagery.accuracy),
+            jaw_score: ScoreModel::new(config.jaw.accuracy),
         }
+    }
+
+    /// Whether the participant is in an attention lapse now.
+    pub fn in_lapse(&self) -> bool {
+        self.policy.in_lapse()
     }
 
     /// The settings.
@@ -328,12 +508,15 @@ impl LabelParticipant {
     pub fn label_for(&mut self, intent: Intent) -> LabelPair {
         let true_imagery = intent == Intent::Imagery;
         let true_clench = intent == Intent::Clench;
-        let imagery = true_imagery ^ self.imagery_errors.next(&mut self.rng);
-        let clench = true_clench ^ self.jaw_errors.next(&mut self.rng);
-        // Probabilities consistent with the labels: confident when right, less when wrong.
-        let p_side = |rng: &mut Rng| 0.5 + 0.5 * rng.uniform().sqrt();
-        let p_img = p_side(&mut self.rng);
-        let p_jaw = p_side(&mut self.rng);
+        let imagery_wrong = self.imagery_errors.next(&mut self.rng);
+        let jaw_wrong = self.jaw_errors.next(&mut self.rng);
+        let imagery = true_imagery ^ imagery_wrong;
+        let clench = true_clench ^ jaw_wrong;
+        // Probabilities of the side the label took: confident when right, less when wrong.
+        let p_img = self
+            .imagery_score
+            .label_probability(&mut self.rng, !imagery_wrong);
+        let p_jaw = self.jaw_score.label_probability(&mut self.rng, !jaw_wrong);
         LabelPair {
             imagery: if imagery {
                 ImageryClass::Imagery
@@ -674,6 +857,83 @@ mod tests {
                 "rho {rho}: burst {mean_burst} vs {expected}"
             );
         }
+    }
+
+    #[test]
+    fn the_normal_cdf_and_its_inverse_agree() {
+        for p in [1e-6, 0.01, 0.1, 0.25, 0.5, 0.75, 0.9, 0.99, 1.0 - 1e-6] {
+            let x = inv_norm_cdf(p);
+            assert!((norm_cdf(x) - p).abs() < 2e-7, "p {p}: x {x}");
+        }
+        // Known quantiles.
+        assert!((inv_norm_cdf(0.975) - 1.959_964).abs() < 1e-6);
+        assert!((norm_cdf(1.0) - 0.841_344_7).abs() < 2e-7);
+    }
+
+    #[test]
+    fn probabilities_are_calibrated_and_wrong_labels_are_less_confident() {
+        let mut p = LabelParticipant::new(LabelParticipantConfig::default(), 4);
+        let n = 100_000;
+        // Bins of the reported probability: the fraction correct in a bin is its probability.
+        let mut bins = [(0usize, 0usize); 5];
+        let (mut conf_right, mut n_right, mut conf_wrong, mut n_wrong) = (0.0, 0, 0.0, 0);
+        for _ in 0..n {
+            let l = p.label_for(Intent::Imagery);
+            let ok = l.imagery == ImageryClass::Imagery;
+            let pi = l.imagery_probability.unwrap();
+            let side = if ok { pi } else { 1.0 - pi };
+            let b = (((side - 0.5) * 10.0) as usize).min(4);
+            bins[b].0 += 1;
+            bins[b].1 += usize::from(ok);
+            if ok {
+                conf_right += side;
+                n_right += 1;
+            } else {
+                conf_wrong += side;
+                n_wrong += 1;
+            }
+        }
+        for (i, (count, right)) in bins.iter().enumerate() {
+            if *count < 2000 {
+                continue;
+            }
+            let centre = 0.55 + 0.1 * i as f64;
+            let frac = *right as f64 / *count as f64;
+            assert!(
+                (frac - centre).abs() < 0.05,
+                "bin {i}: {frac} correct, centre {centre}"
+            );
+        }
+        let (cr, cw) = (conf_right / n_right as f64, conf_wrong / n_wrong as f64);
+        assert!(cr > cw + 0.05, "right {cr} vs wrong {cw}");
+    }
+
+    #[test]
+    fn lapses_take_the_configured_share_of_time() {
+        // 3 lapses/min of 4 s: a share of 12/(60 + 12) ≈ 0.17 of the time (lapses cannot start
+        // during a lapse, so the rate applies to the time outside them).
+        let cfg = PolicyConfig {
+            reaction_secs: 0.0,
+            lapses_per_min: 3.0,
+            lapse_mean_secs: 4.0,
+            ..PolicyConfig::default()
+        };
+        let mut p = IntentPolicy::new(cfg, Rng::seed_from_u64(3));
+        let v = view([-0.05, 0.14], [0.0, 0.14], Axis::X);
+        let (mut lapsed, mut rest) = (0usize, 0usize);
+        let n = 200_000;
+        for k in 0..n {
+            let i = p.decide(k as f64 * 0.05, v);
+            lapsed += usize::from(p.in_lapse());
+            rest += usize::from(i == Intent::Rest);
+        }
+        let share = lapsed as f64 / n as f64;
+        assert!((share - 12.0 / 72.0).abs() < 0.02, "lapse share {share}");
+        // The goal is to the right (imagery); rest happens only in lapses.
+        assert_eq!(rest, lapsed);
+        // Without lapses the policy never rests here.
+        let mut q = IntentPolicy::new(PolicyConfig::default(), Rng::seed_from_u64(3));
+        assert!((0..1000).all(|k| q.decide(k as f64 * 0.05, v) == Intent::Imagery));
     }
 
     fn band_power(x: &[f64], f_lo: f64, f_hi: f64) -> f64 {

@@ -1,0 +1,374 @@
+//! Load benchmark of the live console (issue 6): WebSocket clients receiving 50 Hz snapshots
+//! from a running console while the control loop runs in real time, and the loop at 200 Hz.
+//!
+//! Targets: 20 clients at 50 Hz with p99 frame age under 10 ms, and the control loop's tick
+//! jitter unaffected by them; the loop sustains 200 Hz (`[control] rate_hz = 200`).
+//!
+//! Each scenario starts a fresh in-process console (as `softbci serve` and the e2e `Console`
+//! rig build it: the default configuration — simulated robot, signal-level participant with the
+//! demo decoder, free control autostarted and recorded into a temporary folder, clock speed 1)
+//! on a loopback port, runs it for the scenario's
+//! length (`SOFTBCI_WS_LOAD_SECS`, default 30 s) with or without clients, then reads
+//! `loop.missed_ticks`, `loop.jitter_p99_ms` and the live latency from `GET /api/state` (the
+//! loop's figures cover the whole run, the console's start included). The clients run on their
+//! own thread and runtime (as browsers would be other processes); the server has a 2-worker
+//! runtime like `softbci serve`.
+//!
+//! Frame age = the instant a client has read a snapshot message − the instant of the tick whose
+//! engine time `t_secs` it carries (`origin + t_secs / clock_speed`, `origin` being the loop's
+//! clock origin `LiveHandle::origin`): the tick's compute, serialization, the hand-off through
+//! the `watch`, the WebSocket write and read. Taken before parsing; each client's first second
+//! (connection, the snapshot already waiting when it joined) is not counted.
+//!
+//! CPU: process time (`/proc/self/stat`) and the `engine-loop` and client threads' time
+//! (`/proc/self/task/*/schedstat`) over each scenario.
+//!
+//! Run: `cargo bench -p softbci-server --bench ws_load` (optionally a scenario filter such as
+//! `-- 200hz`). Without `--bench` (e.g. `cargo test
+//! --benches`) it does nothing.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use softbci_server::config::Config;
+use softbci_server::http::AppState;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_util::sync::CancellationToken;
+
+/// A console on 127.0.0.1 on a free port.
+struct Console {
+    addr: SocketAddr,
+    state: AppState,
+    recordings: std::path::PathBuf,
+    shutdown: CancellationToken,
+    server: tokio::task::JoinHandle<std::io::Result<()>>,
+    loop_thread: std::thread::JoinHandle<()>,
+}
+
+impl Console {
+    async fn start(overlay: &str, n: usize) -> Self {
+        let mut settings = Config::from_layers(Some((overlay, "ws_load.toml")))
+            .expect("config parses")
+            .validate()
+            .expect("config validates");
+        let recordings =
+            std::env::temp_dir().join(format!("softbci-ws-load-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&recordings);
+        settings.recordings = recordings.clone();
+        let shutdown = CancellationToken::new();
+        let (live, loop_thread) =
+            softbci_server::startup::start(&settings, shutdown.clone()).expect("pipeline starts");
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("bind loopback");
+        let addr = listener.local_addr().expect("local addr");
+        let state = AppState {
+            token: "ws-load-operator-token-0123456789".into(),
+            live,
+            trainings: Default::default(),
+        };
+        let server = tokio::spawn(softbci_server::http::serve(
+            listener,
+            state.clone(),
+            shutdown.clone(),
+        ));
+        Self {
+            addr,
+            state,
+            recordings,
+            shutdown,
+            server,
+            loop_thread,
+        }
+    }
+
+    async fn stop(self) {
+        self.shutdown.cancel();
+        self.server.await.expect("server task").expect("server ran");
+        tokio::task::spawn_blocking(move || self.loop_thread.join())
+            .await
+            .expect("join task")
+            .expect("control loop did not panic");
+        let _ = std::fs::remove_dir_all(&self.recordings);
+    }
+}
+
+/// What a client saw.
+#[derive(Default)]
+struct ClientStats {
+    ages_ms: Vec<f64>,
+    snapshots: usize,
+    bytes: usize,
+}
+
+/// The two fields a client needs of a snapshot (the rest is skipped, not built).
+#[derive(serde::Deserialize)]
+struct Head {
+    #[serde(rename = "type")]
+    kind: String,
+    t_secs: Option<f64>,
+}
+
+/// One client: reads until `until`, recording the age of every snapshot after `count_from`.
+async fn client(
+    addr: SocketAddr,
+    origin: Instant,
+    clock_speed: f64,
+    count_from: Instant,
+    until: Instant,
+) -> ClientStats {
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
+        .await
+        .expect("WebSocket connects");
+    let mut stats = ClientStats::default();
+    loop {
+        let msg = match tokio::time::timeout_at(until.into(), ws.next()).await {
+            Err(_) => break,
+            Ok(Some(Ok(m))) => m,
+            Ok(other) => panic!("the stream ended early: {other:?}"),
+        };
+        let received = Instant::now();
+        let Message::Text(text) = msg else { continue };
+        let head: Head = serde_json::from_str(&text).expect("JSON");
+        if head.kind != "snapshot" {
+            continue;
+        }
+        stats.snapshots += 1;
+        stats.bytes += text.len();
+        if received >= count_from {
+            let t = head.t_secs.expect("t_secs");
+            let age = received.duration_since(origin).as_secs_f64() - t / clock_speed;
+            stats.ages_ms.push(age * 1e3);
+        }
+    }
+    stats
+}
+
+/// `n` clients on their own thread and runtime; returns their stats and the thread's CPU time.
+fn clients(
+    addr: SocketAddr,
+    origin: Instant,
+    clock_speed: f64,
+    n: usize,
+    secs: f64,
+) -> (Vec<ClientStats>, f64) {
+    std::thread::Builder::new()
+        .name("ws-clients".into())
+        .spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .expect("client runtime");
+            let cpu0 = thread_cpu_secs("self");
+            let start = Instant::now();
+            let count_from = start + Duration::from_secs(1);
+            let until = start + Duration::from_secs_f64(secs);
+            let stats = rt.block_on(async move {
+                let tasks: Vec<_> = (0..n)
+                    .map(|_| tokio::spawn(client(addr, origin, clock_speed, count_from, until)))
+                    .collect();
+                let mut all = Vec::with_capacity(n);
+                for t in tasks {
+                    all.push(t.await.expect("client task"));
+                }
+                all
+            });
+            (stats, thread_cpu_secs("self") - cpu0)
+        })
+        .expect("client thread")
+        .join()
+        .expect("clients did not panic")
+}
+
+/// CPU time of a thread of this process, s: `self` for the calling thread, or a thread id.
+fn thread_cpu_secs(tid: &str) -> f64 {
+    let path = if tid == "self" {
+        "/proc/thread-self/schedstat".to_owned()
+    } else {
+        format!("/proc/self/task/{tid}/schedstat")
+    };
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |ns| ns * 1e-9)
+}
+
+/// The id of this process's thread named `name`, if there is one.
+fn thread_id(name: &str) -> Option<String> {
+    std::fs::read_dir("/proc/self/task")
+        .ok()?
+        .flatten()
+        .find(|e| std::fs::read_to_string(e.path().join("comm")).is_ok_and(|c| c.trim() == name))
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+}
+
+/// User + system CPU time of the whole process, s.
+fn process_cpu_secs() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the command name (which may contain spaces) in parentheses.
+    let Some((_, rest)) = stat.rsplit_once(')') else {
+        return f64::NAN;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name; clock ticks
+    // of 1/100 s on Linux.
+    let ticks = |i: usize| {
+        f.get(i)
+            .and_then(|x| x.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// `GET /api/state` over a plain loopback connection.
+async fn api_state(addr: SocketAddr) -> serde_json::Value {
+    let mut s = tokio::net::TcpStream::connect(addr).await.expect("connect");
+    s.write_all(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+        .await
+        .expect("request");
+    let mut buf = Vec::new();
+    s.read_to_end(&mut buf).await.expect("response");
+    let text = String::from_utf8(buf).expect("UTF-8");
+    let (head, body) = text.split_once("\r\n\r\n").expect("HTTP response");
+    assert!(head.starts_with("HTTP/1.1 200"), "{head}");
+    serde_json::from_str(body).expect("JSON state")
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1;
+    sorted[i]
+}
+
+struct Scenario {
+    rate_hz: f64,
+    clients: usize,
+}
+
+fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) {
+    let overlay = format!("[control]\nrate_hz = {:.1}\n", s.rate_hz);
+    let console = rt.block_on(Console::start(&overlay, n));
+    let addr = console.addr;
+    let origin = console.state.live.origin;
+    let clock_speed = console.state.live.clock_speed;
+    let wall0 = Instant::now();
+    let cpu0 = process_cpu_secs();
+    let loop_tid = thread_id("engine-loop").unwrap_or_else(|| "none".into());
+    let loop_cpu0 = thread_cpu_secs(&loop_tid);
+    let (stats, clients_cpu) = if s.clients > 0 {
+        clients(addr, origin, clock_speed, s.clients, secs)
+    } else {
+        std::thread::sleep(Duration::from_secs_f64(secs));
+        (Vec::new(), 0.0)
+    };
+    let state = rt.block_on(api_state(addr));
+    let wall = wall0.elapsed().as_secs_f64();
+    let cpu = process_cpu_secs() - cpu0;
+    let loop_cpu = thread_cpu_secs(&loop_tid) - loop_cpu0;
+    rt.block_on(console.stop());
+
+    let lp = &state["loop"];
+    let e2e = &state["latency"]["end_to_end"];
+    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    println!(
+        "ws_load rate {:.0} Hz, {} clients, {secs:.0} s: ticks {} missed {} jitter p99 {:.3} ms \
+         max {:.3} ms compute p99 {:.3} ms; live end-to-end latency p50 {:.2} p99 {:.2} max {:.2} \
+         ms (n {})",
+        s.rate_hz,
+        s.clients,
+        lp["ticks"],
+        lp["missed_ticks"],
+        f(&lp["jitter_p99_ms"]),
+        f(&lp["jitter_max_ms"]),
+        f(&lp["compute_p99_ms"]),
+        f(&e2e["p50_ms"]),
+        f(&e2e["p99_ms"]),
+        f(&e2e["max_ms"]),
+        e2e["count"],
+    );
+    println!(
+        "ws_load rate {:.0} Hz, {} clients: CPU process {:.2} cores, engine-loop thread {:.1} % \
+         of a core, client thread {:.1} %",
+        s.rate_hz,
+        s.clients,
+        cpu / wall,
+        100.0 * loop_cpu / wall,
+        100.0 * clients_cpu / wall,
+    );
+    if !stats.is_empty() {
+        let mut ages: Vec<f64> = stats
+            .iter()
+            .flat_map(|c| c.ages_ms.iter().copied())
+            .collect();
+        ages.sort_by(f64::total_cmp);
+        let per_client: Vec<usize> = stats.iter().map(|c| c.snapshots).collect();
+        let min = per_client.iter().copied().min().unwrap_or(0);
+        let max = per_client.iter().copied().max().unwrap_or(0);
+        println!(
+            "ws_load rate {:.0} Hz, {} clients: frame age p50 {:.3} ms p99 {:.3} ms max {:.3} ms \
+             over {} frames (target p99 < 10 ms); snapshots per client {min}..{max} ({:.1} Hz), \
+             {:.0} bytes each",
+            s.rate_hz,
+            s.clients,
+            percentile(&ages, 0.5),
+            percentile(&ages, 0.99),
+            ages.last().copied().unwrap_or(f64::NAN),
+            ages.len(),
+            min as f64 / secs,
+            stats.iter().map(|c| c.bytes).sum::<usize>() as f64
+                / stats.iter().map(|c| c.snapshots).sum::<usize>().max(1) as f64,
+        );
+    }
+}
+
+fn main() {
+    if !std::env::args().any(|a| a == "--bench") {
+        println!(
+            "ws_load: a load benchmark; run it with `cargo bench -p softbci-server --bench ws_load`"
+        );
+        return;
+    }
+    let secs: f64 = std::env::var("SOFTBCI_WS_LOAD_SECS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30.0);
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("server runtime");
+    let filter = std::env::args().skip(1).find(|a| !a.starts_with("--"));
+    let scenarios = [
+        Scenario {
+            rate_hz: 50.0,
+            clients: 0,
+        },
+        Scenario {
+            rate_hz: 50.0,
+            clients: 20,
+        },
+        Scenario {
+            rate_hz: 200.0,
+            clients: 0,
+        },
+        Scenario {
+            rate_hz: 200.0,
+            clients: 20,
+        },
+    ];
+    for (n, s) in scenarios.iter().enumerate() {
+        let name = format!("{}hz-{}", s.rate_hz, s.clients);
+        if filter.as_deref().is_some_and(|f| !name.contains(f)) {
+            continue;
+        }
+        run(&rt, s, n, secs);
+    }
+}

@@ -1,0 +1,443 @@
+//! The pages in real headless chromium: the projection view draws the scene as the original did
+//! and the keyboard baseline moves the attractor on screen; the dashboard shows the server's
+//! refusals next to the control that caused them. Screenshots go to the artifacts folder.
+
+use std::time::Duration;
+
+use fantoccini::key::Key;
+use serde_json::{Value, json};
+use softbci_e2e::browser::{Browser, rest};
+use softbci_e2e::{Console, TOKEN};
+
+const WAIT: Duration = Duration::from_secs(15);
+/// The default planner step, m (0.2 mm).
+const STEP_M: f64 = 0.0002;
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// Reads, in one synchronous script (no redraw in between), the drawn frame and the canvas
+/// pixels at the places the test hook says things are.
+const PROBE: &str = r#"
+const h = window.softbciProjection, c = document.getElementById('view');
+const ctx = c.getContext('2d');
+const rgb = (p) => Array.from(ctx.getImageData(Math.floor(p[0]), Math.floor(p[1]), 1, 1).data.slice(0, 3));
+const f = h.lastFrame, k = h.scale(), s = h.scene;
+const at = h.attractorPx(), ee = h.eePx();
+// Workspace interior: grid points inside the polygon (2 px from its edge) and clear of
+// everything drawn over it.
+const ws = (s.view.polynomial_workspace ? s.workspace_polynomial_m : s.workspace_m).map(h.toPx);
+const path = new Path2D();
+ws.forEach((p, i) => (i ? path.lineTo(p[0], p[1]) : path.moveTo(p[0], p[1])));
+path.closePath();
+const segs = [];
+for (const rod of f.robot.rods_m) {
+  const q = rod.map(h.toPx);
+  for (let i = 1; i < q.length; i++) segs.push([q[i - 1], q[i]]);
+}
+const dseg = (p, [a, b]) => {
+  const dx = b[0] - a[0], dy = b[1] - a[1];
+  const t = Math.max(0, Math.min(1, ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy || 1)));
+  return Math.hypot(p[0] - a[0] - t * dx, p[1] - a[1] - t * dy);
+};
+const plat = h.toPx(f.robot.platform_center_m);
+const platR = 0.5 * Math.hypot(...s.robot.platform_size_m) * h.ppm() + 2;
+let inside = 0, grey = 0;
+const xs = ws.map((p) => p[0]), ys = ws.map((p) => p[1]);
+for (let u = Math.min(...xs); u <= Math.max(...xs); u += 3) {
+  for (let v = Math.min(...ys); v <= Math.max(...ys); v += 3) {
+    const p = [u, v];
+    if (![[0, 0], [2, 0], [-2, 0], [0, 2], [0, -2]].every(([a, b]) => ctx.isPointInPath(path, u + a, v + b))) continue;
+    if (Math.hypot(u - ee[0], v - ee[1]) < 11 * k + 2) continue;
+    if (Math.max(Math.abs(u - at[0]), Math.abs(v - at[1])) < 13.5 * k + 2) continue;
+    if (Math.hypot(u - plat[0], v - plat[1]) < platR) continue;
+    if (segs.some((sg) => dseg(p, sg) < 9 * k + 2)) continue;
+    inside += 1;
+    const c = rgb(p);
+    if (c[0] === 70 && c[1] === 70 && c[2] === 70) grey += 1;
+  }
+}
+return {
+  width: c.width, height: c.height, k, ppm: h.ppm(),
+  viewport: [Math.round(innerWidth * devicePixelRatio), Math.round(innerHeight * devicePixelRatio)],
+  corner: rgb([1, 1]), farCorner: rgb([c.width - 2, c.height - 2]),
+  rods: f.robot.rods_m.map((r) => rgb(h.toPx(r[Math.floor(r.length / 2)]))),
+  ee: rgb(ee),
+  // Inside the 27 px square, outside the 11 px end-effector disc drawn over it.
+  attractorCorner: rgb([at[0] + 12 * k, at[1] + 12 * k]),
+  inside, grey,
+};
+"#;
+
+/// The attractor as drawn: base frame (m), canvas px, keys sent so far, active axis.
+const ATTRACTOR: &str = r#"
+const h = window.softbciProjection;
+return { m: h.lastFrame.attractor_m, px: h.attractorPx(), sent: h.keysSent, axis: h.lastFrame.axis,
+         t: h.lastFrame.t_secs };
+"#;
+
+/// Draws an attractor-only frame at x and x + 0.2 mm with the page's own renderer on a 400×400
+/// canvas (the original's size, k = 1) and returns the x centroids of the green channel: the
+/// sub-pixel step must move it by 0.2 mm × 2040.8 px/m ≈ 0.41 px.
+const SUBPIXEL: &str = r#"
+const done = arguments[arguments.length - 1];
+import('/js/view.js').then(({ drawView }) => {
+  const s = window.softbciProjection.scene;
+  const scene = { ...s, workspace_m: [], workspace_polynomial_m: [] };
+  const c = document.createElement('canvas');
+  c.width = 400; c.height = 400;
+  const ctx = c.getContext('2d');
+  const centroid = (x) => {
+    drawView(ctx, 400, 400, scene, { attractor_m: [x, 0.15], robot: null, goal_m: null, axis: null });
+    const d = ctx.getImageData(0, 0, 400, 400).data;
+    let m = 0, mx = 0;
+    for (let i = 0; i < 400 * 400; i++) { const g = d[4 * i + 1]; m += g; mx += g * (i % 400); }
+    return mx / m;
+  };
+  done([centroid(0.0), centroid(0.0002)]);
+}, (e) => done(String(e)));
+"#;
+
+fn close(a: &[i64], b: [i64; 3], tol: i64) -> bool {
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
+}
+
+fn rgb(v: &Value) -> Vec<i64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_i64().unwrap())
+        .collect()
+}
+
+async fn hold(b: &Browser, key: Key, ms: u64) {
+    b.press(key, Duration::from_millis(ms)).await;
+}
+
+/// Waits until every key POST has been answered and a frame newer than that has been drawn.
+async fn settled(b: &Browser, after_t: f64) -> Value {
+    b.wait_for(
+        "the keys to be answered",
+        WAIT,
+        "return window.softbciProjection.keysInFlight === 0;",
+    )
+    .await;
+    // Two snapshots later the Engine has applied every answered key.
+    let t0 = f(&b.eval(ATTRACTOR).await["t"]).max(after_t);
+    b.wait_for(
+        "a newer frame",
+        WAIT,
+        &format!("return window.softbciProjection.lastFrame.t_secs > {t0} + 0.05;"),
+    )
+    .await;
+    b.eval(ATTRACTOR).await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen() {
+    // No participant: nothing but the keys moves the attractor.
+    let rig = Console::start("[sources]\nparticipant = \"none\"\n").await;
+    let base = format!("http://{}", rig.addr);
+    let b = Browser::start(900, 700).await;
+    // The token the dashboard's login leaves in this origin's storage.
+    b.goto(&format!("{base}/")).await;
+    b.eval(&format!(
+        "localStorage.setItem('softbci.token', {TOKEN:?}); return true;"
+    ))
+    .await;
+    b.goto(&format!("{base}/projection")).await;
+    b.wait_for(
+        "the robot drawn",
+        WAIT,
+        "const h = window.softbciProjection; return Boolean(h && h.framesDrawn > 0 && h.lastFrame && h.lastFrame.robot);",
+    )
+    .await;
+
+    let p = b.eval(PROBE).await;
+    let (w, h) = (f(&p["width"]), f(&p["height"]));
+    assert_eq!(
+        (w, h),
+        (f(&p["viewport"][0]), f(&p["viewport"][1])),
+        "the canvas fills the window"
+    );
+    assert!(w >= 800.0 && h >= 500.0, "{w}×{h}");
+    // The original's 400 px image maps to the shorter side.
+    assert!((f(&p["k"]) - w.min(h) / 400.0).abs() < 1e-9, "{p}");
+    assert!(
+        close(&rgb(&p["corner"]), [0, 0, 0], 0),
+        "black background: {p}"
+    );
+    assert!(
+        close(&rgb(&p["farCorner"]), [0, 0, 0], 0),
+        "black background: {p}"
+    );
+    for rod in p["rods"].as_array().unwrap() {
+        assert!(close(&rgb(rod), [0, 0, 255], 8), "rods blue: {p}");
+    }
+    assert!(
+        close(&rgb(&p["ee"]), [255, 255, 255], 8),
+        "end effector white: {p}"
+    );
+    assert!(
+        close(&rgb(&p["attractorCorner"]), [3, 128, 82], 8),
+        "attractor green: {p}"
+    );
+    let (inside, grey) = (f(&p["inside"]), f(&p["grey"]));
+    assert!(inside >= 50.0, "enough workspace probed: {p}");
+    assert!(grey / inside >= 0.99, "workspace grey (70,70,70): {p}");
+    b.screenshot("projection-scene").await;
+
+    // Keyboard mode on, attractor well inside the workspace, axis x.
+    let (s, body) = rest(
+        rig.addr,
+        "PUT",
+        "/api/attractor",
+        Some(json!({"attractor_m": [0.0, 0.15]})),
+    )
+    .await;
+    assert_eq!(s, 200, "{body}");
+    let (s, body) = rest(
+        rig.addr,
+        "PUT",
+        "/api/keyboard",
+        Some(json!({"enabled": true})),
+    )
+    .await;
+    assert_eq!(s, 200, "{body}");
+    b.wait_for(
+        "keyboard mode active in the page",
+        WAIT,
+        "const h = window.softbciProjection; return h.keyboardActive && Math.abs(h.lastFrame.attractor_m[1] - 0.15) < 1e-9;",
+    )
+    .await;
+    let a0 = b.eval(ATTRACTOR).await;
+    assert_eq!(a0["axis"], "x", "{a0}");
+    let ppm = f(&p["ppm"]);
+
+    // A 0.2 mm step is visible: the renderer does not round to whole pixels.
+    let c = b.eval_async(SUBPIXEL).await;
+    let (c0, c1) = (f(&c[0]), f(&c[1]));
+    let expected = -STEP_M * 400.0 / (2.0 * 0.098); // mirrored: +x is left on screen
+    assert!(
+        ((c1 - c0) - expected).abs() < 0.02,
+        "0.2 mm moves the drawn attractor by {} px, expected {expected}",
+        c1 - c0
+    );
+
+    // One tap: one step.
+    hold(&b, Key::Right, 0).await;
+    let a1 = settled(&b, f(&a0["t"])).await;
+    let n1 = f(&a1["sent"]) - f(&a0["sent"]);
+    assert!(n1 >= 1.0, "a tap sends a key: {a1}");
+    let dx_m = f(&a1["m"][0]) - f(&a0["m"][0]);
+    // mirror_x: screen right is base −x.
+    assert!(
+        (dx_m + n1 * STEP_M).abs() < 1e-9,
+        "Δx {dx_m} m for {n1} keys"
+    );
+    let du = f(&a1["px"][0]) - f(&a0["px"][0]);
+    assert!(
+        (du - n1 * STEP_M * ppm).abs() < 1e-6 && du > 0.0,
+        "moved right by {du} px"
+    );
+    assert!(
+        (f(&a1["px"][1]) - f(&a0["px"][1])).abs() < 1e-9,
+        "{a0} → {a1}"
+    );
+
+    // Held: repeats at 50 Hz.
+    hold(&b, Key::Right, 400).await;
+    let a2 = settled(&b, f(&a1["t"])).await;
+    let n2 = f(&a2["sent"]) - f(&a1["sent"]);
+    assert!(
+        (8.0..=30.0).contains(&n2),
+        "0.4 s held ≈ 20 repeats, got {n2}"
+    );
+    let dx_m = f(&a2["m"][0]) - f(&a1["m"][0]);
+    assert!(
+        (dx_m + n2 * STEP_M).abs() < 1e-9,
+        "Δx {dx_m} m for {n2} keys"
+    );
+    assert!(f(&a2["px"][0]) > f(&a1["px"][0]) + 2.0, "{a1} → {a2}");
+    b.screenshot("projection-after-right-arrow").await;
+
+    // Left arrow moves it back left.
+    hold(&b, Key::Left, 200).await;
+    let a3 = settled(&b, f(&a2["t"])).await;
+    let n3 = f(&a3["sent"]) - f(&a2["sent"]);
+    assert!(
+        n3 >= 1.0 && f(&a3["px"][0]) < f(&a2["px"][0]),
+        "{a2} → {a3}"
+    );
+
+    // Space switches to y; down arrow moves down on screen (base +y: the robot hangs).
+    hold(&b, Key::Space, 0).await;
+    b.wait_for(
+        "axis y",
+        WAIT,
+        "return window.softbciProjection.lastFrame.axis === 'y';",
+    )
+    .await;
+    let a4 = b.eval(ATTRACTOR).await;
+    hold(&b, Key::Down, 200).await;
+    let a5 = settled(&b, f(&a4["t"])).await;
+    let n5 = f(&a5["sent"]) - f(&a4["sent"]);
+    assert!(n5 >= 1.0, "{a4} → {a5}");
+    let dy_m = f(&a5["m"][1]) - f(&a4["m"][1]);
+    assert!(
+        (dy_m - n5 * STEP_M).abs() < 1e-9,
+        "Δy {dy_m} m for {n5} keys"
+    );
+    assert!(f(&a5["px"][1]) > f(&a4["px"][1]), "moved down: {a4} → {a5}");
+    assert!(
+        (f(&a5["m"][0]) - f(&a4["m"][0])).abs() < 1e-12,
+        "x unchanged"
+    );
+    b.screenshot("projection-after-down-arrow").await;
+
+    // Keyboard mode off: arrows do nothing.
+    let (s, _) = rest(
+        rig.addr,
+        "PUT",
+        "/api/keyboard",
+        Some(json!({"enabled": false})),
+    )
+    .await;
+    assert_eq!(s, 200);
+    b.wait_for(
+        "keyboard mode off in the page",
+        WAIT,
+        "return !window.softbciProjection.keyboardActive;",
+    )
+    .await;
+    let a6 = b.eval(ATTRACTOR).await;
+    hold(&b, Key::Down, 100).await;
+    assert_eq!(b.eval(ATTRACTOR).await["sent"], a6["sent"], "no keys sent");
+
+    b.close().await;
+    rig.stop().await;
+}
+
+/// Waits until the message line `id` starts with `prefix` and returns it.
+async fn message(b: &Browser, id: &str, prefix: &str) -> String {
+    let script = format!(
+        "const m = document.getElementById({id:?}); \
+         return m.textContent.startsWith({prefix:?}) ? m.className + '|' + m.textContent : null;"
+    );
+    let v = b
+        .wait_for(&format!("#{id} to say {prefix:?}"), WAIT, &script)
+        .await;
+    v.as_str().unwrap().to_owned()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
+    let rig =
+        Console::start("[sources]\nparticipant = \"label\"\n[session]\nautostart = \"none\"\n")
+            .await;
+    let b = Browser::start(1400, 1000).await;
+    b.goto(&format!("http://{}/dashboard", rig.addr)).await;
+
+    // A wrong token is refused at login.
+    b.fill("token", "not-the-operator-token").await;
+    b.click("login-btn").await;
+    message(&b, "login-msg", "wrong token").await;
+    b.dashboard_login().await;
+    b.wait_for(
+        "the live stream and the forms filled",
+        WAIT,
+        "return document.getElementById('conn').textContent === 'live' && document.getElementById('imp-kp').value === '300';",
+    )
+    .await;
+
+    // 422: a negative stiffness; nothing changes.
+    b.fill("imp-kp", "-5").await;
+    b.click("impedance-apply").await;
+    let m = message(&b, "impedance-msg", "422 Invalid: ").await;
+    assert!(m.starts_with("msg error|"), "{m}");
+    let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
+    assert_eq!(
+        imp["kp_n_per_m"],
+        json!([[300.0, 0.0], [0.0, 300.0]]),
+        "{imp}"
+    );
+    // 422: a stiffness matrix that is not positive definite (eigenvalues −100 and 700).
+    b.eval("document.querySelector('input[name=imp-mode][value=matrix]').click(); return true;")
+        .await;
+    b.fill("imp-kp01", "400").await;
+    b.fill("imp-kp10", "400").await;
+    b.click("impedance-apply").await;
+    message(&b, "impedance-msg", "422 Invalid: ").await;
+    let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
+    assert_eq!(
+        imp["kp_n_per_m"],
+        json!([[300.0, 0.0], [0.0, 300.0]]),
+        "{imp}"
+    );
+    // A valid one is applied and said so.
+    b.fill("imp-kp01", "20").await;
+    b.fill("imp-kp10", "20").await;
+    b.click("impedance-apply").await;
+    message(&b, "impedance-msg", "impedance applied").await;
+    let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
+    assert_eq!(
+        imp["kp_n_per_m"],
+        json!([[300.0, 20.0], [20.0, 300.0]]),
+        "{imp}"
+    );
+
+    // 422 from the planner: a 50 mm step is out of range.
+    b.fill("pl-step", "50").await;
+    b.click("planner-apply").await;
+    message(&b, "planner-msg", "422 Invalid: ").await;
+
+    // 409: nothing to resume from.
+    b.click("resume").await;
+    message(&b, "safety-msg", "409 Conflict: ").await;
+
+    // 409: a second session while one runs, naming the running one.
+    b.select("session-kind", "free_control").await;
+    b.click("session-start").await;
+    let started = message(&b, "session-msg", "started free control: ").await;
+    let folder = started.rsplit(": ").next().unwrap().to_owned();
+    b.wait_for(
+        "the session in the list",
+        WAIT,
+        &format!("return Boolean(document.querySelector('#sessions tr[data-folder={folder:?}]'));"),
+    )
+    .await;
+    b.click("session-start").await;
+    let refused = message(&b, "session-msg", "409 Conflict: ").await;
+    assert!(refused.contains(&folder), "{refused}");
+    b.screenshot("dashboard-refusals").await;
+
+    // Esc e-stops from anywhere; the banner says so; resume brings it back.
+    b.press(Key::Escape, Duration::ZERO).await;
+    b.wait_for(
+        "the e-stop banner",
+        WAIT,
+        "return document.getElementById('mode').textContent === 'E-STOPPED';",
+    )
+    .await;
+    let (_, st) = rest(rig.addr, "GET", "/api/state", None).await;
+    assert_eq!(st["mode"]["kind"], "e_stopped", "{}", st["mode"]);
+    b.screenshot("dashboard-estopped").await;
+    b.click("resume").await;
+    b.wait_for(
+        "running again",
+        WAIT,
+        "return document.getElementById('mode').textContent === 'running';",
+    )
+    .await;
+
+    b.click("session-stop").await;
+    message(&b, "session-msg", &format!("stopped {folder}")).await;
+    // Logged out, the e-stop says why it cannot act.
+    b.click("logout-btn").await;
+    b.click("estop").await;
+    message(&b, "safety-msg", "E-stop needs the operator token").await;
+
+    b.close().await;
+    rig.stop().await;
+}
