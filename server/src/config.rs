@@ -74,6 +74,20 @@ pub struct Config {
     pub pose: toml::Value,
     /// `[eeg.*]`.
     pub eeg: toml::Value,
+    /// `[outlets]`.
+    pub outlets: OutletsToml,
+}
+
+/// `[outlets]`: what the console publishes on LSL.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutletsToml {
+    /// Publish labels, markers and robot state as LSL streams.
+    pub lsl: bool,
+    /// Robot-state samples per second.
+    pub robot_state_hz: f64,
+    /// `[outlets.lsl_streams]`: names and source ids (the hardware crate's `LslOutletConfig`).
+    pub lsl_streams: toml::Value,
 }
 
 /// `[server]`.
@@ -416,7 +430,30 @@ impl Config {
                 "the simulated participant drives the simulated robot only; choose lsl, openvibe or replay",
             ));
         }
-        Ok(crate::sources::Sources { robot, pose, eeg })
+        let outlets = if self.outlets.lsl {
+            let robot_state_hz = positive("outlets.robot_state_hz", self.outlets.robot_state_hz)?;
+            if robot_state_hz > 1000.0 {
+                return Err(invalid("outlets.robot_state_hz", "at most 1000 Hz"));
+            }
+            let streams = self
+                .outlets
+                .lsl_streams
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| invalid("outlets.lsl_streams", e.to_string()))?;
+            Some(crate::outlets::OutletSettings {
+                streams,
+                robot_state_hz,
+            })
+        } else {
+            None
+        };
+        Ok(crate::sources::Sources {
+            robot,
+            pose,
+            eeg,
+            outlets,
+        })
     }
 
     /// The configuration as JSON with the token removed.

@@ -10,6 +10,7 @@ pub mod evaluate;
 pub mod experiment;
 pub mod http;
 pub mod live;
+pub mod outlets;
 pub mod record;
 pub mod replay;
 pub mod sources;

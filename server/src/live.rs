@@ -264,6 +264,14 @@ pub fn spawn(
     };
     let origin = Instant::now();
     let devices = crate::sources::Devices::start(&config.sources, origin)?;
+    let outlets = match &config.sources.outlets {
+        Some(o) => Some(crate::outlets::Publisher::open(
+            o,
+            origin,
+            config.clock_speed,
+        )?),
+        None => None,
+    };
     let scene = Arc::new(scene(&engine, config.snapshot_hz, &config.view));
     let scene_json = to_json(&ServerMsg::Scene((*scene).clone()));
     let first = Arc::new(StateFrame::from_snapshot(
@@ -295,6 +303,7 @@ pub fn spawn(
         engine,
         world,
         devices,
+        outlets,
         requests: req_rx,
         state_tx,
         frames_tx,
@@ -375,6 +384,8 @@ struct ControlLoop {
     /// The simulated robot and participant (None with the real robot).
     world: Option<SimWorld>,
     devices: crate::sources::Devices,
+    /// LSL outlets, if published.
+    outlets: Option<crate::outlets::Publisher>,
     requests: mpsc::Receiver<Request>,
     state_tx: watch::Sender<Arc<StateFrame>>,
     frames_tx: watch::Sender<Arc<str>>,
@@ -451,6 +462,9 @@ impl ControlLoop {
                 }
             }
             self.devices.apply(&self.out);
+            if let Some(o) = self.outlets.as_mut() {
+                o.publish(t, &self.out, &self.engine);
+            }
             self.stats.ticks += 1;
             self.stats.compute.record(woke.elapsed().as_secs_f64());
             let out = std::mem::take(&mut self.out);

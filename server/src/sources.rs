@@ -99,6 +99,8 @@ pub struct Sources {
     pub pose: PoseChoice,
     /// EEG.
     pub eeg: EegChoice,
+    /// LSL outlets (labels, markers, robot state), if published.
+    pub outlets: Option<crate::outlets::OutletSettings>,
 }
 
 impl Sources {

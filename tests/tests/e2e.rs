@@ -8,4 +8,5 @@ mod console;
 mod faults_eeg;
 mod faults_input;
 mod faults_robot;
+mod lsl_outlets;
 mod security;
