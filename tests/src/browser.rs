@@ -125,6 +125,8 @@ impl Browser {
             "goog:chromeOptions".into(),
             json!({ "binary": chromium, "args": args }),
         );
+        // Keeps the page's console and uncaught errors for [`Browser::js_errors`].
+        caps.insert("goog:loggingPrefs".into(), json!({ "browser": "ALL" }));
         let client = tokio::time::timeout(
             Duration::from_secs(30),
             ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
@@ -220,6 +222,56 @@ impl Browser {
             .click()
             .await
             .unwrap_or_else(|e| panic!("click #{id}: {e}"));
+    }
+
+    /// Clicks the first element matching the CSS `selector`, as a user would.
+    ///
+    /// # Panics
+    /// If there is no such element or it cannot be clicked.
+    pub async fn click_css(&self, selector: &str) {
+        self.client
+            .find(Locator::Css(selector))
+            .await
+            .unwrap_or_else(|e| panic!("no {selector}: {e}"))
+            .click()
+            .await
+            .unwrap_or_else(|e| panic!("click {selector}: {e}"));
+    }
+
+    /// The page's JavaScript errors since the last call: uncaught exceptions and
+    /// `console.error` (failed requests the page handles, e.g. a 409, are not errors).
+    ///
+    /// # Panics
+    /// If chromedriver does not hand out the browser log.
+    pub async fn js_errors(&self) -> Vec<String> {
+        let id = self.session.clone().expect("a live session");
+        let (status, body) = driver_call(
+            self.driver_addr,
+            "POST",
+            &format!("/session/{id}/se/log"),
+            &json!({ "type": "browser" }),
+        )
+        .await;
+        assert_eq!(status, 200, "chromedriver's browser log: {body}");
+        body["value"]
+            .as_array()
+            .expect("log entries")
+            .iter()
+            .filter(|e| e["level"] == "SEVERE" && e["source"] != "network")
+            .map(|e| e["message"].as_str().unwrap_or_default().to_owned())
+            .collect()
+    }
+
+    /// Asserts that the page logged no JavaScript error since the last check.
+    ///
+    /// # Panics
+    /// If it did, listing them.
+    pub async fn assert_no_js_errors(&self, page: &str) {
+        let errors = self.js_errors().await;
+        assert!(
+            errors.is_empty(),
+            "JavaScript errors on {page}: {errors:#?}"
+        );
     }
 
     /// Replaces the value of the input with id `id` by typing `text`.
@@ -383,18 +435,38 @@ fn delete_session(addr: SocketAddr, id: &str) {
     }
 }
 
+/// One JSON call to chromedriver (commands fantoccini does not wrap).
+async fn driver_call(addr: SocketAddr, method: &str, path: &str, body: &Value) -> (u16, Value) {
+    http_json(addr, method, path, &[], Some(body.clone())).await
+}
+
 /// One REST call to the console at `addr` with the operator token ([`crate::TOKEN`]) over a
 /// plain socket: returns the status and the JSON body (`Null` when empty or not JSON).
 ///
 /// # Panics
 /// If the console does not answer within 10 s.
 pub async fn rest(addr: SocketAddr, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
+    let auth = format!("Bearer {}", crate::TOKEN);
+    http_json(addr, method, path, &[("Authorization", &auth)], body).await
+}
+
+/// One HTTP/1.1 exchange with a JSON body over a plain socket.
+async fn http_json(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: Option<Value>,
+) -> (u16, Value) {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let body = body.map(|b| b.to_string()).unwrap_or_default();
+    let extra: String = headers
+        .iter()
+        .map(|(k, v)| format!("{k}: {v}\r\n"))
+        .collect();
     let req = format!(
         "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\
-         Authorization: Bearer {}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
-        crate::TOKEN,
+         {extra}Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
         body.len()
     );
     let exchange = async {
@@ -402,8 +474,16 @@ pub async fn rest(addr: SocketAddr, method: &str, path: &str, body: Option<Value
             .await
             .expect("connect to the console");
         s.write_all(req.as_bytes()).await.expect("send the request");
+        // Until the body is complete: chromedriver keeps the connection open.
         let mut raw = Vec::new();
-        s.read_to_end(&mut raw).await.expect("read the response");
+        let mut buf = [0u8; 16 * 1024];
+        while !response_complete(&raw) {
+            let n = s.read(&mut buf).await.expect("read the response");
+            if n == 0 {
+                break;
+            }
+            raw.extend_from_slice(&buf[..n]);
+        }
         raw
     };
     let raw = tokio::time::timeout(Duration::from_secs(10), exchange)
@@ -429,6 +509,22 @@ pub async fn rest(addr: SocketAddr, method: &str, path: &str, body: Option<Value
         status,
         serde_json::from_slice(&payload).unwrap_or(Value::Null),
     )
+}
+
+/// Whether `raw` holds a whole HTTP/1.1 response (by Content-Length or the last chunk).
+fn response_complete(raw: &[u8]) -> bool {
+    let Some(split) = raw.windows(4).position(|w| w == b"\r\n\r\n") else {
+        return false;
+    };
+    let head = String::from_utf8_lossy(&raw[..split]).to_ascii_lowercase();
+    let body = &raw[split + 4..];
+    if head.contains("transfer-encoding: chunked") {
+        return body.ends_with(b"0\r\n\r\n");
+    }
+    head.lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .and_then(|n| n.trim().parse::<usize>().ok())
+        .is_some_and(|n| body.len() >= n)
 }
 
 /// Decodes an HTTP/1.1 chunked body (`<hex size>\r\n<data>\r\n` … `0\r\n\r\n`).

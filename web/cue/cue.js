@@ -26,8 +26,12 @@ let lastMarkerT = -Infinity;
 const history = [];
 let beeps = 0;
 
-function show(phase, cls) {
-  if (phase === shown.phase && cls === shown.cls) return;
+/**
+ * Shows `phase` (and the cued class), as the server said at engine time `t_secs` in a marker or
+ * a snapshot (`via`).
+ */
+function show(phase, cls, t_secs, via = "marker") {
+  if (phase === shown.phase && (phase !== "cue" || cls === shown.cls)) return;
   shown.phase = phase;
   shown.cls = phase === "cue" ? cls : null;
   // Graz: the cross stays from fixation to the end of imagery; the cue lies over it.
@@ -37,7 +41,7 @@ function show(phase, cls) {
     parts[c].classList.toggle("hidden", !(phase === "cue" && shown.cls === c));
   }
   document.body.classList.toggle("running", phase !== null);
-  history.push({ phase, cls: shown.cls, at_ms: Math.round(performance.now()) });
+  history.push({ phase, cls: shown.cls, t_secs, via, at_ms: Math.round(performance.now()) });
   if (history.length > 2000) history.shift();
 }
 
@@ -79,26 +83,31 @@ function beep() {
 // --- stream ---------------------------------------------------------------------------------
 
 function onMarker(m) {
+  const t = m.t_secs;
   switch (m.kind) {
-    case MARKER.RUN_START: show("rest", null); break;
-    case MARKER.FIXATION: show("fixation", null); break;
-    case MARKER.BEEP: show("beep", null); beep(); break;
-    case MARKER.CUE: show("cue", m.detail?.class ?? null); break;
-    case MARKER.CUE_OFF: show("imagery", null); break;
-    case MARKER.TRIAL_END: show("rest", null); break;
-    case MARKER.RUN_END: show(null, null); break;
+    case MARKER.RUN_START: show("rest", null, t); break;
+    case MARKER.FIXATION: show("fixation", null, t); break;
+    case MARKER.BEEP: show("beep", null, t); beep(); break;
+    case MARKER.CUE: show("cue", m.detail?.class ?? null, t); break;
+    case MARKER.CUE_OFF: show("imagery", null, t); break;
+    case MARKER.TRIAL_END: show("rest", null, t); break;
+    case MARKER.RUN_END: show(null, null, t); break;
     default: return; // not a Graz marker: leave the display alone
   }
-  lastMarkerT = m.t_secs;
+  lastMarkerT = t;
 }
+
+/** The calibration run the snapshots last named: {name, started_secs, total}. */
+let run = null;
 
 function onSnapshot(f) {
   const p = f.protocol;
+  if (p && p.name.endsWith("_calibration")) run = { name: p.name, started_secs: p.started_secs, total: p.total };
   status.textContent = p && p.cue_phase !== null
     ? `${p.name.replace(/_/g, " ")} · trial ${Math.min(p.index + 1, p.total)} / ${p.total}`
     : "waiting for a calibration run";
   if (f.t_secs < lastMarkerT) return;
-  show(p?.cue_phase ?? null, p?.cue_class ?? null);
+  show(p?.cue_phase ?? null, p?.cue_class ?? null, f.t_secs, "snapshot");
 }
 
 openStream({
@@ -114,5 +123,6 @@ window.softbciCue = {
   get cueClass() { return shown.cls; },
   get beeps() { return beeps; },
   get soundEnabled() { return audio?.state === "running"; },
+  get run() { return run; },
   history,
 };
