@@ -79,6 +79,12 @@ impl Default for ButtonConfig {
 /// participant aims the attractor, m (the goal shown during the task).
 pub const DEFAULT_PRESS_DEPTH_M: f64 = 0.006;
 
+/// The goal of the default ADL task (the default button pressed [`DEFAULT_PRESS_DEPTH_M`] past
+/// its hard stop), base frame, m: the target the live console shows for the ADL protocol.
+pub fn default_goal_m() -> [f64; 2] {
+    ButtonConfig::default().goal_m(DEFAULT_PRESS_DEPTH_M)
+}
+
 /// An invalid button setting.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AdlError {
@@ -615,6 +621,17 @@ mod tests {
         assert!((r.max_ee_offset_spraying_m - 0.001).abs() < 1e-12);
         assert!((r.max_attractor_offset_spraying_m - 0.002).abs() < 1e-12);
         assert!((r.duration_s - 6.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_default_goal_lies_on_the_nozzle_axis_past_the_hard_stop() {
+        let c = ButtonConfig::default();
+        let (depth, offset) = c.local(&Vec2::from(default_goal_m()));
+        assert!(
+            (depth - (c.travel_m + DEFAULT_PRESS_DEPTH_M)).abs() < 1e-12,
+            "{depth}"
+        );
+        assert!(offset.abs() < 1e-12, "{offset}");
     }
 
     #[test]

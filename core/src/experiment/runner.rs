@@ -51,6 +51,18 @@ impl Default for AdlTask {
     }
 }
 
+impl AdlTask {
+    /// The Engine protocol of this task: the goal `press_depth_m` past the button's hard stop,
+    /// the task's gains and time limit.
+    pub fn protocol(&self) -> Protocol {
+        Protocol::Adl {
+            target_m: self.button.goal_m(self.press_depth_m),
+            gains: self.gains,
+            duration_secs: self.duration_secs,
+        }
+    }
+}
+
 /// What to run.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -350,11 +362,7 @@ pub fn run(config: &RunConfig, progress: &mut dyn FnMut(Progress)) -> Result<Run
                 ));
             }
             (
-                Protocol::Adl {
-                    target_m: a.button.goal_m(a.press_depth_m),
-                    gains: a.gains,
-                    duration_secs: a.duration_secs,
-                },
+                a.protocol(),
                 Some((PushButton::new(a.button)?, AdlMonitor::new(a.button, t0))),
             )
         }
