@@ -411,8 +411,15 @@ function showControl(f) {
 
 // DOM text is refreshed at 10 Hz (plenty for reading); plots take every snapshot.
 let domDue = 0;
+/** The recording session of the previous snapshot (undefined before the first). */
+let sessionFolder;
 function onSnapshot(f) {
   last = f;
+  // The list follows the recorder: the snapshot names no session only once its manifest is
+  // written, whereas the protocol_ended marker can arrive before that.
+  const folder = f.session?.folder ?? null;
+  if (sessionFolder !== undefined && folder !== sessionFolder) refreshSessions();
+  sessionFolder = folder;
   plots.forEach((p) => p.push(f));
   if (!filled) {
     loadImpedance(f.impedance);
@@ -443,3 +450,12 @@ openStream({
     if (up) { refreshSessions(); refreshModel(); }
   },
 });
+
+// --- test hook ------------------------------------------------------------------------------
+
+window.softbciDashboard = {
+  /** The newest snapshot received. */
+  get last() { return last; },
+  /** The training under review. */
+  get training() { return training; },
+};
