@@ -19,22 +19,36 @@ fn f(v: &Value) -> f64 {
 }
 
 /// Reads, in one synchronous script (no redraw in between), the drawn frame and the canvas
-/// pixels at the places the test hook says things are.
-const PROBE: &str = r#"
+/// pixels where things must be for a view with `mirror_x` / `base_at_top`. The positions come
+/// from the test's own transform (spec §(d): the original's 400 px square, centred, scaled to
+/// the shorter side), not from the page's, which is only compared with it.
+fn probe(mirror_x: bool, base_at_top: bool) -> String {
+    format!(
+        "const EXPECT = {{ mirror_x: {mirror_x}, base_at_top: {base_at_top} }};\n{}",
+        PROBE_BODY
+    )
+}
+
+const PROBE_BODY: &str = r#"
 const h = window.softbciProjection, c = document.getElementById('view');
 const ctx = c.getContext('2d');
 const rgb = (p) => Array.from(ctx.getImageData(Math.floor(p[0]), Math.floor(p[1]), 1, 1).data.slice(0, 3));
-const f = h.lastFrame, k = h.scale(), s = h.scene;
-const at = h.attractorPx(), ee = h.eePx();
+const f = h.lastFrame, s = h.scene;
+const side = Math.min(c.width, c.height), ox = (c.width - side) / 2, oy = (c.height - side) / 2;
+const k = side / 400, ppm = side / (2 * 0.098);
+const mine = (p) => [ox + side / 2 + (EXPECT.mirror_x ? -1 : 1) * p[0] * ppm,
+                     EXPECT.base_at_top ? oy + p[1] * ppm : oy + side - p[1] * ppm];
+const off = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1]);
+const at = mine(f.attractor_m), ee = mine(f.robot.ee_m), goal = f.goal_m && mine(f.goal_m);
 // Workspace interior: grid points inside the polygon (2 px from its edge) and clear of
 // everything drawn over it.
-const ws = (s.view.polynomial_workspace ? s.workspace_polynomial_m : s.workspace_m).map(h.toPx);
+const ws = (s.view.polynomial_workspace ? s.workspace_polynomial_m : s.workspace_m).map(mine);
 const path = new Path2D();
 ws.forEach((p, i) => (i ? path.lineTo(p[0], p[1]) : path.moveTo(p[0], p[1])));
 path.closePath();
 const segs = [];
 for (const rod of f.robot.rods_m) {
-  const q = rod.map(h.toPx);
+  const q = rod.map(mine);
   for (let i = 1; i < q.length; i++) segs.push([q[i - 1], q[i]]);
 }
 const dseg = (p, [a, b]) => {
@@ -42,31 +56,42 @@ const dseg = (p, [a, b]) => {
   const t = Math.max(0, Math.min(1, ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy || 1)));
   return Math.hypot(p[0] - a[0] - t * dx, p[1] - a[1] - t * dy);
 };
-const plat = h.toPx(f.robot.platform_center_m);
-const platR = 0.5 * Math.hypot(...s.robot.platform_size_m) * h.ppm() + 2;
+const plat = mine(f.robot.platform_center_m);
+const platR = 0.5 * Math.hypot(...s.robot.platform_size_m) * ppm + 2;
 let inside = 0, grey = 0;
 const xs = ws.map((p) => p[0]), ys = ws.map((p) => p[1]);
 for (let u = Math.min(...xs); u <= Math.max(...xs); u += 3) {
   for (let v = Math.min(...ys); v <= Math.max(...ys); v += 3) {
     const p = [u, v];
     if (![[0, 0], [2, 0], [-2, 0], [0, 2], [0, -2]].every(([a, b]) => ctx.isPointInPath(path, u + a, v + b))) continue;
-    if (Math.hypot(u - ee[0], v - ee[1]) < 11 * k + 2) continue;
+    if (off(p, ee) < 11 * k + 2) continue;
     if (Math.max(Math.abs(u - at[0]), Math.abs(v - at[1])) < 13.5 * k + 2) continue;
-    if (Math.hypot(u - plat[0], v - plat[1]) < platR) continue;
+    if (goal && off(p, goal) < 16 * k + 2) continue;
+    if (off(p, plat) < platR) continue;
     if (segs.some((sg) => dseg(p, sg) < 9 * k + 2)) continue;
     inside += 1;
     const c = rgb(p);
     if (c[0] === 70 && c[1] === 70 && c[2] === 70) grey += 1;
   }
 }
+// The active-axis double arrow at (25, 25) px of the square, 15 px each way.
+const a0 = [ox + 25 * k, oy + 25 * k], l = 9 * k;
 return {
-  width: c.width, height: c.height, k, ppm: h.ppm(),
+  width: c.width, height: c.height, k, ppm,
+  pageK: h.scale(), pagePpm: h.ppm(),
+  // How far the page's own transform is from the test's, px.
+  pageOff: Math.max(off(h.attractorPx(), at), off(h.eePx(), ee), goal ? off(h.goalPx(), goal) : 0),
   viewport: [Math.round(innerWidth * devicePixelRatio), Math.round(innerHeight * devicePixelRatio)],
   corner: rgb([1, 1]), farCorner: rgb([c.width - 2, c.height - 2]),
-  rods: f.robot.rods_m.map((r) => rgb(h.toPx(r[Math.floor(r.length / 2)]))),
+  rods: f.robot.rods_m.map((r) => rgb(mine(r[Math.floor(r.length / 2)]))),
+  // Where the rods leave the base: v of their first points, px.
+  rodBaseV: f.robot.rods_m.map((r) => mine(r[0])[1]), eeV: ee[1],
   ee: rgb(ee),
   // Inside the 27 px square, outside the 11 px end-effector disc drawn over it.
   attractorCorner: rgb([at[0] + 12 * k, at[1] + 12 * k]),
+  goal: goal && [rgb(goal), rgb([goal[0] + 13 * k, goal[1]]), rgb([goal[0], goal[1] - 13 * k])],
+  axis: { along_x: [rgb([a0[0] + l, a0[1]]), rgb([a0[0] - l, a0[1]])],
+          along_y: [rgb([a0[0], a0[1] + l]), rgb([a0[0], a0[1] - l])] },
   inside, grey,
 };
 "#;
@@ -135,10 +160,10 @@ async fn settled(b: &Browser, after_t: f64) -> Value {
     b.eval(ATTRACTOR).await
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen() {
-    // No participant: nothing but the keys moves the attractor.
-    let rig = Console::start("[sources]\nparticipant = \"none\"\n").await;
+/// A console with `overlay` and no participant (nothing but the keys moves the attractor), a
+/// goal shown, and the projection page open with the operator's token in its storage.
+async fn open_projection(overlay: &str, goal_m: [f64; 2]) -> (Console, Browser) {
+    let rig = Console::start(&format!("[sources]\nparticipant = \"none\"\n{overlay}")).await;
     let base = format!("http://{}", rig.addr);
     let b = Browser::start(900, 700).await;
     // The token the dashboard's login leaves in this origin's storage.
@@ -147,15 +172,40 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
         "localStorage.setItem('softbci.token', {TOKEN:?}); return true;"
     ))
     .await;
+    put_ok(&rig, "/api/setpoint", json!({ "goal_m": goal_m })).await;
     b.goto(&format!("{base}/projection")).await;
     b.wait_for(
-        "the robot drawn",
+        "the robot and the goal drawn",
         WAIT,
-        "const h = window.softbciProjection; return Boolean(h && h.framesDrawn > 0 && h.lastFrame && h.lastFrame.robot);",
+        "const h = window.softbciProjection; return Boolean(h && h.framesDrawn > 0 && h.lastFrame && h.lastFrame.robot && h.lastFrame.goal_m);",
     )
     .await;
+    (rig, b)
+}
 
-    let p = b.eval(PROBE).await;
+/// `PUT path body` with the operator token; asserts 200.
+async fn put_ok(rig: &Console, path: &str, body: Value) {
+    let (s, r) = rest(rig.addr, "PUT", path, Some(body)).await;
+    assert_eq!(s, 200, "PUT {path}: {r}");
+}
+
+/// Keyboard mode on, the attractor well inside the workspace at (0, 0.15) m; waits until the
+/// page has both.
+async fn keyboard_on(rig: &Console, b: &Browser) {
+    put_ok(rig, "/api/attractor", json!({"attractor_m": [0.0, 0.15]})).await;
+    put_ok(rig, "/api/keyboard", json!({"enabled": true})).await;
+    b.wait_for(
+        "keyboard mode active in the page",
+        WAIT,
+        "const h = window.softbciProjection; return h.keyboardActive && Math.abs(h.lastFrame.attractor_m[1] - 0.15) < 1e-9;",
+    )
+    .await;
+}
+
+/// Checks the drawn scene (spec §(d)) for a view with `mirror_x` / `base_at_top`; returns the
+/// probe.
+async fn check_scene(b: &Browser, mirror_x: bool, base_at_top: bool) -> Value {
+    let p = b.eval(&probe(mirror_x, base_at_top)).await;
     let (w, h) = (f(&p["width"]), f(&p["height"]));
     assert_eq!(
         (w, h),
@@ -163,8 +213,11 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
         "the canvas fills the window"
     );
     assert!(w >= 800.0 && h >= 500.0, "{w}×{h}");
-    // The original's 400 px image maps to the shorter side.
+    // The original's 400 px image maps to the shorter side, and the page agrees.
     assert!((f(&p["k"]) - w.min(h) / 400.0).abs() < 1e-9, "{p}");
+    assert!((f(&p["pageK"]) - f(&p["k"])).abs() < 1e-9, "{p}");
+    assert!((f(&p["pagePpm"]) - f(&p["ppm"])).abs() < 1e-9, "{p}");
+    assert!(f(&p["pageOff"]) < 1e-6, "the page's transform: {p}");
     assert!(
         close(&rgb(&p["corner"]), [0, 0, 0], 0),
         "black background: {p}"
@@ -176,6 +229,14 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
     for rod in p["rods"].as_array().unwrap() {
         assert!(close(&rgb(rod), [0, 0, 255], 8), "rods blue: {p}");
     }
+    // The robot hangs from the top edge of the square (or stands on the bottom one).
+    let oy = (h - w.min(h)) / 2.0;
+    let base_v = if base_at_top { oy } else { oy + w.min(h) };
+    for v in p["rodBaseV"].as_array().unwrap() {
+        assert!((f(v) - base_v).abs() < 2.0, "rods start at the base: {p}");
+    }
+    let ee_below_base = f(&p["eeV"]) > base_v;
+    assert_eq!(ee_below_base, base_at_top, "orientation: {p}");
     assert!(
         close(&rgb(&p["ee"]), [255, 255, 255], 8),
         "end effector white: {p}"
@@ -184,34 +245,100 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
         close(&rgb(&p["attractorCorner"]), [3, 128, 82], 8),
         "attractor green: {p}"
     );
+    for g in p["goal"].as_array().unwrap() {
+        assert!(close(&rgb(g), [255, 0, 0], 8), "goal red: {p}");
+    }
     let (inside, grey) = (f(&p["inside"]), f(&p["grey"]));
     assert!(inside >= 50.0, "enough workspace probed: {p}");
     assert!(grey / inside >= 0.99, "workspace grey (70,70,70): {p}");
+    p
+}
+
+/// The active-axis arrow as drawn: along `axis` white both ways, across it black.
+fn check_axis_arrow(p: &Value, axis: &str) {
+    let (on, off) = if axis == "x" {
+        ("along_x", "along_y")
+    } else {
+        ("along_y", "along_x")
+    };
+    for px in p["axis"][on].as_array().unwrap() {
+        assert!(
+            close(&rgb(px), [255, 255, 255], 8),
+            "axis {axis}: double arrow {on}: {p}"
+        );
+    }
+    for px in p["axis"][off].as_array().unwrap() {
+        assert!(
+            close(&rgb(px), [0, 0, 0], 0),
+            "axis {axis}: nothing {off}: {p}"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn projection_honours_a_standing_unmirrored_view_and_its_arrow_keys() {
+    // Base +x to the right, the robot standing on the bottom edge (base +y up).
+    let (rig, b) = open_projection(
+        "[view]\nmirror_x = false\nbase_at_top = false\n",
+        [-0.05, 0.17],
+    )
+    .await;
+    let view = b.eval("return window.softbciProjection.scene.view;").await;
+    assert_eq!(
+        (&view["mirror_x"], &view["base_at_top"]),
+        (&json!(false), &json!(false)),
+        "{view}"
+    );
+    let p = check_scene(&b, false, false).await;
+    check_axis_arrow(&p, "x");
+    b.screenshot("projection-standing-unmirrored").await;
+
+    keyboard_on(&rig, &b).await;
+    let ppm = f(&p["ppm"]);
+    // Right arrow: right on this screen, which is base +x here.
+    let a0 = b.eval(ATTRACTOR).await;
+    hold(&b, Key::Right, 0).await;
+    let a1 = settled(&b, f(&a0["t"])).await;
+    let n = f(&a1["sent"]) - f(&a0["sent"]);
+    assert!(n >= 1.0, "{a0} → {a1}");
+    let dx_m = f(&a1["m"][0]) - f(&a0["m"][0]);
+    assert!((dx_m - n * STEP_M).abs() < 1e-9, "Δx {dx_m} m for {n} keys");
+    let du = f(&a1["px"][0]) - f(&a0["px"][0]);
+    assert!(
+        (du - n * STEP_M * ppm).abs() < 1e-6,
+        "moved right by {du} px"
+    );
+    // Axis y: up arrow is up on this screen, base +y when the robot stands.
+    hold(&b, Key::Space, 0).await;
+    b.wait_for(
+        "axis y",
+        WAIT,
+        "return window.softbciProjection.lastFrame.axis === 'y';",
+    )
+    .await;
+    let a2 = b.eval(ATTRACTOR).await;
+    hold(&b, Key::Up, 0).await;
+    let a3 = settled(&b, f(&a2["t"])).await;
+    let n = f(&a3["sent"]) - f(&a2["sent"]);
+    assert!(n >= 1.0, "{a2} → {a3}");
+    let dy_m = f(&a3["m"][1]) - f(&a2["m"][1]);
+    assert!((dy_m - n * STEP_M).abs() < 1e-9, "Δy {dy_m} m for {n} keys");
+    let dv = f(&a3["px"][1]) - f(&a2["px"][1]);
+    assert!((dv + n * STEP_M * ppm).abs() < 1e-6, "moved up by {dv} px");
+    b.assert_no_js_errors("/projection").await;
+    b.close().await;
+    rig.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen() {
+    let (rig, b) = open_projection("", [0.05, 0.17]).await;
+    let p = check_scene(&b, true, true).await;
+    assert_eq!(b.eval(ATTRACTOR).await["axis"], "x");
+    check_axis_arrow(&p, "x");
     b.screenshot("projection-scene").await;
 
-    // Keyboard mode on, attractor well inside the workspace, axis x.
-    let (s, body) = rest(
-        rig.addr,
-        "PUT",
-        "/api/attractor",
-        Some(json!({"attractor_m": [0.0, 0.15]})),
-    )
-    .await;
-    assert_eq!(s, 200, "{body}");
-    let (s, body) = rest(
-        rig.addr,
-        "PUT",
-        "/api/keyboard",
-        Some(json!({"enabled": true})),
-    )
-    .await;
-    assert_eq!(s, 200, "{body}");
-    b.wait_for(
-        "keyboard mode active in the page",
-        WAIT,
-        "const h = window.softbciProjection; return h.keyboardActive && Math.abs(h.lastFrame.attractor_m[1] - 0.15) < 1e-9;",
-    )
-    .await;
+    keyboard_on(&rig, &b).await;
     let a0 = b.eval(ATTRACTOR).await;
     assert_eq!(a0["axis"], "x", "{a0}");
     let ppm = f(&p["ppm"]);
@@ -280,6 +407,7 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
         "return window.softbciProjection.lastFrame.axis === 'y';",
     )
     .await;
+    check_axis_arrow(&b.eval(&probe(true, true)).await, "y");
     let a4 = b.eval(ATTRACTOR).await;
     hold(&b, Key::Down, 200).await;
     let a5 = settled(&b, f(&a4["t"])).await;
@@ -298,14 +426,7 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
     b.screenshot("projection-after-down-arrow").await;
 
     // Keyboard mode off: arrows do nothing.
-    let (s, _) = rest(
-        rig.addr,
-        "PUT",
-        "/api/keyboard",
-        Some(json!({"enabled": false})),
-    )
-    .await;
-    assert_eq!(s, 200);
+    put_ok(&rig, "/api/keyboard", json!({"enabled": false})).await;
     b.wait_for(
         "keyboard mode off in the page",
         WAIT,
@@ -314,7 +435,21 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
     .await;
     let a6 = b.eval(ATTRACTOR).await;
     hold(&b, Key::Down, 100).await;
-    assert_eq!(b.eval(ATTRACTOR).await["sent"], a6["sent"], "no keys sent");
+    // Space does not switch the axis either: not in the page, and the server refuses it.
+    hold(&b, Key::Space, 0).await;
+    let a7 = settled(&b, f(&a6["t"])).await;
+    assert_eq!(a7["sent"], a6["sent"], "no keys sent");
+    assert_eq!(a7["axis"], "y", "{a7}");
+    assert_eq!(a7["m"], a6["m"], "{a6} → {a7}");
+    let (s, body) = rest(
+        rig.addr,
+        "POST",
+        "/api/key",
+        Some(json!({"key": "switch_axis"})),
+    )
+    .await;
+    assert_eq!(s, 409, "{body}");
+    b.assert_no_js_errors("/projection").await;
 
     b.close().await;
     rig.stop().await;
