@@ -1020,16 +1020,31 @@ fn sweeps_md(sweeps: &[MisalignmentSweep]) -> String {
         let k = s.gains.kp();
         let _ = writeln!(
             t,
-            "| [[{:.1}, {:.1}], [{:.1}, {:.1}]] | {:.0} | {:.0} |",
+            "| [[{:.1}, {:.1}], [{:.1}, {:.1}]] | {} | {} |",
             k[(0, 0)],
             k[(0, 1)],
             k[(1, 0)],
             k[(1, 1)],
-            s.tolerated_positive_m * 1e3,
-            s.tolerated_negative_m * 1e3
+            tolerated_mm(s, s.tolerated_positive_m, 1.0),
+            tolerated_mm(s, s.tolerated_negative_m, -1.0)
         );
     }
     t
+}
+
+/// A tolerated offset in mm, as `≥ N` when it is the largest offset the sweep tried on that side
+/// (the limit lies beyond the sweep).
+fn tolerated_mm(s: &MisalignmentSweep, tolerated_m: f64, sign: f64) -> String {
+    let largest = s
+        .points
+        .iter()
+        .map(|p| p.offset_m * sign)
+        .fold(0.0, f64::max);
+    if tolerated_m > 0.0 && (tolerated_m - largest).abs() < 1e-12 {
+        format!("≥ {:.0}", tolerated_m * 1e3)
+    } else {
+        format!("{:.0}", tolerated_m * 1e3)
+    }
 }
 
 fn summary_single(r: &SingleReport) -> String {
@@ -1348,6 +1363,31 @@ mod tests {
         assert_eq!(s.steps.len(), 4);
         assert_eq!(s.sequence, "random:3");
         assert!(matches!(r.task, Task::Setpoint { .. }));
+    }
+
+    #[test]
+    fn a_tolerance_at_the_end_of_the_sweep_is_shown_as_a_lower_bound() {
+        let point = |offset_m: f64, spraying_at_end| runner::MisalignmentPoint {
+            offset_m,
+            spraying_at_end,
+            ee_offset_m: 0.0,
+            normal_n: 1.0,
+        };
+        let s = MisalignmentSweep {
+            gains: ImpedanceGains::paper_adl(),
+            points: vec![
+                point(-0.004, false),
+                point(-0.002, true),
+                point(0.0, true),
+                point(0.002, true),
+                point(0.004, true),
+            ],
+            tolerated_positive_m: 0.004,
+            tolerated_negative_m: 0.002,
+        };
+        assert_eq!(tolerated_mm(&s, s.tolerated_positive_m, 1.0), "≥ 4");
+        assert_eq!(tolerated_mm(&s, s.tolerated_negative_m, -1.0), "2");
+        assert_eq!(tolerated_mm(&s, 0.0, 1.0), "0");
     }
 
     #[test]
