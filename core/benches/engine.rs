@@ -1,21 +1,30 @@
-//! The Engine in the loop: the 540 s setpoint-regulation run (nine paper setpoints × 60 s) of
-//! Engine + simulated participant + plant on a virtual clock, and the Engine's per-event costs.
+//! The Engine in the loop: its per-event costs, a simulated free-control minute and the 540 s
+//! setpoint regulation (nine paper setpoints × 60 s) of Engine + simulated participant + plant
+//! on a virtual clock, the latency figures the Engine itself reports, and heap allocations on
+//! its hot paths.
 //!
 //! Targets (issue 5): the 540 s closed loop with the signal-level participant (synthetic EEG at
 //! 125 Hz decoded by both classifiers), the controller at 50 Hz and the plant in under 2 s wall;
-//! end-to-end latency in simulation p99 under one control period + 1 ms (21 ms).
+//! end-to-end latency in simulation p99 under one control period + 1 ms (21 ms at 50 Hz). The
+//! paper's system reported 130 ms from EEG to actuation; the figures are printed beside it.
 //!
 //! The decoder is trained once, outside the timed part, on a simulated Graz calibration (20
-//! imagery and 10 jaw trials per class, as the console's demo decoder). Each timed run gets a
-//! fresh Engine and world (built outside the timed part too) and runs 27 000 `SimWorld::step`s.
+//! imagery and 10 jaw trials per class, as the console's demo decoder). Each timed closed-loop
+//! run gets a fresh Engine and world (built outside the timed part too).
 //!
 //! Besides criterion's wall-clock figures, the closed loops are also timed in CPU time of the
-//! benchmark thread (`/proc/thread-self/schedstat`), which is what matters on a shared machine:
-//! the `… cpu` entries report it through criterion's custom timing. Before timing, one run of
-//! each participant level prints its latency figures (engine time, so load-independent).
+//! benchmark thread (`/proc/thread-self/schedstat`, which lags by at most a scheduler tick, a
+//! negligible error on runs of a second), which is what matters on a shared machine: the
+//! `… cpu` entries report it through criterion's custom timing.
 //!
-//! Run: `cargo bench -p softbci-core --bench engine`.
+//! Before timing, the benchmark prints (i) one untimed run of each scenario with its latency
+//! figures — engine time, so independent of machine load — and (ii) the heap allocations per
+//! event on the hot paths, counted with an instrumented global allocator after a warm-up (this
+//! binary has no test harness, and criterion has not started, so no other thread allocates).
+//!
+//! Run: `cargo bench -p softbci-core --bench engine` (about 1.5 min on 2 idle cores).
 
+use std::alloc::System;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -23,17 +32,29 @@ use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use softbci_core::bmi::{ImageryClass, LabelPair};
 use softbci_core::decode::{self, DecoderConfig, TrainedDecoder};
 use softbci_core::dsp::Frame;
-use softbci_core::engine::{Command, Engine, EngineConfig, Event, Output, Protocol};
+use softbci_core::engine::{
+    Command, Engine, EngineConfig, Event, LatencySummary, Output, Protocol,
+};
 use softbci_core::experiment::graz::{GrazConfig, GrazKind};
-use softbci_core::experiment::setpoint::paper_sequence;
+use softbci_core::experiment::setpoint::{PAPER_SETPOINTS, paper_sequence};
 use softbci_core::sim::world::{ParticipantLevel, SimWorld, WorldConfig, simulated_calibration};
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
 /// Control period, s (50 Hz).
 const DT: f64 = 0.02;
 /// 540 s at 50 Hz.
-const TICKS: u64 = 27_000;
+const SETPOINT_TICKS: u64 = 27_000;
+/// The free-control minute at 50 Hz.
+const FREE_TICKS: u64 = 3_000;
+/// The free-control goal changes every 10 s (500 ticks), through six paper setpoints.
+const GOAL_TICKS: u64 = 500;
 /// EEG sample period, s.
 const EEG_DT: f64 = 1.0 / 125.0;
+/// The paper's end-to-end latency, s.
+const PAPER_LATENCY_SECS: f64 = 0.130;
 
 /// CPU time of this thread so far, ns (None where the kernel does not expose it).
 fn thread_cpu_ns() -> Option<u64> {
@@ -42,7 +63,7 @@ fn thread_cpu_ns() -> Option<u64> {
 }
 
 /// The decoder of the signal-level runs, trained on a simulated calibration and the EEG it
-/// produced (reused by the per-chunk benchmark).
+/// produced (reused by the per-chunk benchmarks).
 fn calibrate() -> (TrainedDecoder, Vec<Frame>) {
     let mut engine = Engine::new(EngineConfig::default()).expect("default engine");
     let mut world = SimWorld::new(WorldConfig {
@@ -69,130 +90,157 @@ fn calibrate() -> (TrainedDecoder, Vec<Frame>) {
     (model, eeg)
 }
 
-/// An Engine and world ready for the 540 s setpoint regulation, at t = 0.
-fn prepare(level: ParticipantLevel, model: Option<&TrainedDecoder>) -> (Engine, SimWorld) {
+/// A closed-loop scenario.
+#[derive(Clone, Copy)]
+enum Scenario {
+    /// The 540 s setpoint regulation.
+    Setpoint(ParticipantLevel),
+    /// One minute of free control towards goals that change every 10 s.
+    FreeMinute,
+}
+
+impl Scenario {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Setpoint(ParticipantLevel::Signal) => "540 s setpoint, signal level",
+            Self::Setpoint(_) => "540 s setpoint, label level",
+            Self::FreeMinute => "60 s free control, signal level",
+        }
+    }
+
+    fn level(self) -> ParticipantLevel {
+        match self {
+            Self::Setpoint(level) => level,
+            Self::FreeMinute => ParticipantLevel::Signal,
+        }
+    }
+
+    fn ticks(self) -> u64 {
+        match self {
+            Self::Setpoint(_) => SETPOINT_TICKS,
+            Self::FreeMinute => FREE_TICKS,
+        }
+    }
+}
+
+/// A decoder command (the signal level decodes with it).
+fn load(engine: &mut Engine, model: &TrainedDecoder, out: &mut Vec<Output>) {
+    engine
+        .handle(
+            0.0,
+            Event::Command(Command::LoadDecoder(Box::new(model.clone()))),
+            out,
+        )
+        .expect("decoder loads");
+}
+
+/// An Engine and world ready for the scenario, at t = 0.
+fn prepare(s: Scenario, model: &TrainedDecoder) -> (Engine, SimWorld) {
     let mut engine = Engine::new(EngineConfig::default()).expect("default engine");
     let world = SimWorld::new(WorldConfig {
-        level,
+        level: s.level(),
         seed: 1,
         ..WorldConfig::default()
     })
     .expect("default world");
     let mut out = Vec::new();
-    if let Some(m) = model {
-        engine
-            .handle(
-                0.0,
-                Event::Command(Command::LoadDecoder(Box::new(m.clone()))),
-                &mut out,
-            )
-            .expect("decoder loads");
+    if s.level() == ParticipantLevel::Signal {
+        load(&mut engine, model, &mut out);
     }
-    let protocol = Protocol::Setpoint {
-        steps: paper_sequence(60.0),
-        privileged: false,
+    let protocol = match s {
+        Scenario::Setpoint(_) => Protocol::Setpoint {
+            steps: paper_sequence(60.0),
+            privileged: false,
+        },
+        Scenario::FreeMinute => Protocol::FreeControl,
     };
     engine
         .handle(0.0, Event::Command(Command::Start(protocol)), &mut out)
-        .expect("setpoint regulation starts");
+        .expect("protocol starts");
     (engine, world)
 }
 
-/// The 540 s run: 27 000 world steps on the virtual clock.
-fn run(engine: &mut Engine, world: &mut SimWorld, out: &mut Vec<Output>) {
-    for k in 1..=TICKS {
+/// The scenario's world steps on the virtual clock (free control: a new goal every 10 s).
+fn run(s: Scenario, engine: &mut Engine, world: &mut SimWorld, out: &mut Vec<Output>) {
+    for k in 1..=s.ticks() {
         out.clear();
+        let t = k as f64 * DT;
+        if matches!(s, Scenario::FreeMinute) && (k - 1) % GOAL_TICKS == 0 {
+            let goal = PAPER_SETPOINTS[((k - 1) / GOAL_TICKS) as usize].0;
+            engine
+                .handle(t, Event::Command(Command::SetGoal(Some(goal))), out)
+                .expect("goal accepted");
+        }
         world
-            .step(engine, k as f64 * DT, out, None)
+            .step(engine, t, out, None)
             .expect("the plant stays finite");
     }
 }
 
-/// One untimed run per level: the latency figures in engine time, and a check that the run
-/// really decoded and moved.
-fn report(model: &TrainedDecoder) {
-    for (name, level, m) in [
-        ("signal", ParticipantLevel::Signal, Some(model)),
-        ("label", ParticipantLevel::Label, None),
-    ] {
-        let (mut engine, mut world) = prepare(level, m);
-        let mut out = Vec::with_capacity(64);
-        let cpu0 = thread_cpu_ns();
-        run(&mut engine, &mut world, &mut out);
-        let cpu = cpu0
-            .zip(thread_cpu_ns())
-            .map(|(a, b)| format!("{:.3} s", (b - a) as f64 * 1e-9))
-            .unwrap_or_else(|| "n/a".into());
-        let s = engine.snapshot();
-        let l = s.latency;
-        let ms = |x: f64| x * 1e3;
-        println!(
-            "engine/{name}: 540 s run, CPU {cpu}; labels {}, moves {}, ticks {}, rejected {}, \
-             setpoint success {:.2}",
-            s.counters.labels,
-            s.counters.moves,
-            s.counters.ticks,
-            s.counters.rejected,
-            s.setpoint_report
-                .as_ref()
-                .map_or(f64::NAN, |r| r.success_rate),
-        );
-        for (stage, x) in [
-            ("end_to_end", l.end_to_end),
-            ("acquisition", l.acquisition),
-            ("to_tick", l.to_tick),
-        ] {
-            println!(
-                "engine/{name}: latency {stage}: n {} p50 {:.2} ms p99 {:.2} ms max {:.2} ms \
-                 mean {:.2} ms (target p99 <= {:.0} ms end to end)",
-                x.count,
-                ms(x.p50_secs),
-                ms(x.p99_secs),
-                ms(x.max_secs),
-                ms(x.mean_secs),
-                ms(DT + 1e-3),
-            );
-        }
-    }
+fn ms(x: f64) -> f64 {
+    x * 1e3
 }
 
-fn closed_loop(c: &mut Criterion, model: &TrainedDecoder) {
-    let mut g = c.benchmark_group("engine 540 s closed loop");
-    g.sample_size(10);
-    g.measurement_time(Duration::from_secs(20));
-    g.warm_up_time(Duration::from_secs(2));
-    for (name, level, m) in [
-        ("signal level", ParticipantLevel::Signal, Some(model)),
-        ("label level", ParticipantLevel::Label, None),
+fn print_stage(scenario: &str, stage: &str, x: LatencySummary) {
+    println!(
+        "engine/{scenario}: latency {stage:<11} n {:>5}  p50 {:6.2} ms  p99 {:6.2} ms  \
+         max {:6.2} ms  mean {:6.2} ms",
+        x.count,
+        ms(x.p50_secs),
+        ms(x.p99_secs),
+        ms(x.max_secs),
+        ms(x.mean_secs),
+    );
+}
+
+/// One untimed run per scenario: CPU time, counters, and the latency figures in engine time.
+fn report(model: &TrainedDecoder) {
+    for s in [
+        Scenario::FreeMinute,
+        Scenario::Setpoint(ParticipantLevel::Signal),
+        Scenario::Setpoint(ParticipantLevel::Label),
     ] {
-        g.bench_function(format!("{name} wall"), |b| {
-            b.iter_batched(
-                || (prepare(level, m), Vec::with_capacity(64)),
-                |((mut engine, mut world), mut out)| {
-                    run(&mut engine, &mut world, &mut out);
-                    black_box(engine.snapshot().attractor_m)
-                },
-                BatchSize::PerIteration,
-            )
-        });
-        if thread_cpu_ns().is_some() {
-            g.bench_function(format!("{name} cpu"), |b| {
-                b.iter_custom(|iters| {
-                    let mut total_ns = 0;
-                    for _ in 0..iters {
-                        let (mut engine, mut world) = prepare(level, m);
-                        let mut out = Vec::with_capacity(64);
-                        let t0 = thread_cpu_ns().unwrap_or(0);
-                        run(&mut engine, &mut world, &mut out);
-                        total_ns += thread_cpu_ns().unwrap_or(0).saturating_sub(t0);
-                        black_box(engine.snapshot().attractor_m);
-                    }
-                    Duration::from_nanos(total_ns)
-                })
-            });
-        }
+        let name = s.name();
+        let (mut engine, mut world) = prepare(s, model);
+        let mut out = Vec::with_capacity(64);
+        let cpu0 = thread_cpu_ns();
+        run(s, &mut engine, &mut world, &mut out);
+        let cpu = cpu0.zip(thread_cpu_ns()).map_or_else(
+            || "n/a".into(),
+            |(a, b)| format!("{:.3} s", (b - a) as f64 * 1e-9),
+        );
+        let snap = engine.snapshot();
+        let c = snap.counters;
+        let success = snap
+            .setpoint_report
+            .as_ref()
+            .map_or_else(|| "-".into(), |r| format!("{:.2}", r.success_rate));
+        println!(
+            "engine/{name}: CPU {cpu}; ticks {}, actuations {}, EEG samples {}, labels {}, \
+             moves {}, stale {}, rejected {}, control failures {}, setpoint success {success}",
+            c.ticks,
+            c.actuations,
+            c.eeg_samples,
+            c.labels,
+            c.moves,
+            c.stale_labels,
+            c.rejected,
+            c.control_failures,
+        );
+        let l = snap.latency;
+        print_stage(name, "end_to_end", l.end_to_end);
+        print_stage(name, "acquisition", l.acquisition);
+        print_stage(name, "to_tick", l.to_tick);
+        println!(
+            "engine/{name}: end-to-end p99 {:.2} ms vs target {:.0} ms (one period + 1 ms): \
+             margin {:.2} ms; vs the paper's {:.0} ms: {:.1}× lower",
+            ms(l.end_to_end.p99_secs),
+            ms(DT + 1e-3),
+            ms(DT + 1e-3 - l.end_to_end.p99_secs),
+            ms(PAPER_LATENCY_SECS),
+            PAPER_LATENCY_SECS / l.end_to_end.p99_secs.max(1e-9),
+        );
     }
-    g.finish();
 }
 
 /// An Engine running free control with a measured configuration and one tick behind it.
@@ -205,13 +253,7 @@ fn running_engine(model: Option<&TrainedDecoder>) -> (Engine, [f64; 3]) {
     .expect("default world");
     let mut out = Vec::new();
     if let Some(m) = model {
-        engine
-            .handle(
-                0.0,
-                Event::Command(Command::LoadDecoder(Box::new(m.clone()))),
-                &mut out,
-            )
-            .expect("decoder loads");
+        load(&mut engine, m, &mut out);
     }
     engine
         .handle(
@@ -227,84 +269,246 @@ fn running_engine(model: Option<&TrainedDecoder>) -> (Engine, [f64; 3]) {
     (engine, [q[0], q[1], q[2]])
 }
 
+/// External label pairs alternating imagery and rest, so the attractor moves back and forth
+/// inside the workspace.
+fn pair(k: u64) -> LabelPair {
+    LabelPair {
+        imagery: if k.is_multiple_of(2) {
+            ImageryClass::Imagery
+        } else {
+            ImageryClass::Rest
+        },
+        imagery_probability: None,
+        clench: false,
+        jaw_probability: None,
+    }
+}
+
+/// One stream of events into a running Engine, its own clock kept between calls.
+struct Feed<'a> {
+    engine: Engine,
+    q: [f64; 3],
+    out: Vec<Output>,
+    eeg: &'a [Frame],
+    i: usize,
+    t: f64,
+    k: u64,
+}
+
+impl<'a> Feed<'a> {
+    fn new(model: Option<&TrainedDecoder>, eeg: &'a [Frame]) -> Self {
+        let (engine, q) = running_engine(model);
+        Self {
+            engine,
+            q,
+            out: Vec::with_capacity(64),
+            eeg,
+            i: 0,
+            t: 2.0 * DT,
+            k: 0,
+        }
+    }
+
+    /// An external label pair, its window ending now (one label period after the last).
+    fn label(&mut self) {
+        self.t += 7.0 * EEG_DT;
+        self.k += 1;
+        let ev = Event::Labels {
+            pair: pair(self.k),
+            t_window_end_secs: Some(self.t),
+        };
+        self.engine
+            .handle(self.t, black_box(ev), &mut self.out)
+            .expect("labels accepted");
+    }
+
+    /// `N` samples of the calibration EEG, arriving with their last sample.
+    fn eeg<const N: usize>(&mut self) {
+        let mut chunk = [[0.0; 3]; N];
+        for f in &mut chunk {
+            *f = self.eeg[self.i];
+            self.i = (self.i + 1) % self.eeg.len();
+        }
+        let t_first = self.t + EEG_DT;
+        self.t += N as f64 * EEG_DT;
+        let ev = Event::Eeg {
+            t_first_sample_secs: t_first,
+            samples: &chunk,
+        };
+        self.engine
+            .handle(self.t, black_box(ev), &mut self.out)
+            .expect("EEG accepted");
+    }
+
+    /// The measured configuration and the control tick (controller: τ + LM + clip), at the
+    /// present time (moved on by `advance_secs` first).
+    fn tick(&mut self, advance_secs: f64) {
+        self.t += advance_secs;
+        let meas = Event::Configuration {
+            q: self.q,
+            q_dot: [0.0; 3],
+        };
+        self.engine
+            .handle(self.t, black_box(meas), &mut self.out)
+            .expect("configuration accepted");
+        self.engine
+            .handle(self.t, Event::Tick, &mut self.out)
+            .expect("tick accepted");
+    }
+}
+
+/// Heap allocations per event on the hot paths (after 2 000 warm-up events, over 10 000).
+fn allocations(model: &TrainedDecoder, eeg: &[Frame]) {
+    fn count(name: &str, mut f: impl FnMut()) {
+        for _ in 0..2_000 {
+            f();
+        }
+        let region = Region::new(GLOBAL);
+        for _ in 0..10_000 {
+            f();
+        }
+        let s = region.change();
+        println!(
+            "engine/alloc: {name:<44} {} allocations, {} reallocations, {} bytes per 10 000",
+            s.allocations, s.reallocations, s.bytes_allocated,
+        );
+    }
+    let mut a = Feed::new(None, eeg);
+    count("external label pair", || {
+        a.out.clear();
+        a.label();
+    });
+    let mut b = Feed::new(None, eeg);
+    count("configuration + control tick", || {
+        b.out.clear();
+        b.tick(DT);
+    });
+    let mut c = Feed::new(Some(model), eeg);
+    count("EEG chunk of 7 samples (one label)", || {
+        c.out.clear();
+        c.eeg::<7>();
+    });
+    let mut d = Feed::new(Some(model), eeg);
+    count("EEG 7 samples → label → tick (actuation)", || {
+        d.out.clear();
+        d.eeg::<7>();
+        d.tick(0.0);
+    });
+    let e = Feed::new(None, eeg);
+    count("snapshot", || {
+        black_box(e.engine.snapshot());
+    });
+    // A whole world step of free control: participant, EEG synthesis, decoding, controller,
+    // 20 ms of plant.
+    let s = Scenario::FreeMinute;
+    let (mut engine, mut world) = prepare(s, model);
+    let mut out = Vec::with_capacity(64);
+    run(s, &mut engine, &mut world, &mut out);
+    let mut k = FREE_TICKS;
+    count("world step, free control, signal level", || {
+        out.clear();
+        k += 1;
+        world
+            .step(&mut engine, k as f64 * DT, &mut out, None)
+            .expect("the plant stays finite");
+    });
+}
+
+fn closed_loop(c: &mut Criterion, model: &TrainedDecoder) {
+    let mut g = c.benchmark_group("engine closed loop");
+    g.sample_size(10);
+    g.warm_up_time(Duration::from_secs(1));
+    for (s, secs) in [
+        (Scenario::FreeMinute, 3),
+        (Scenario::Setpoint(ParticipantLevel::Signal), 20),
+    ] {
+        g.measurement_time(Duration::from_secs(secs));
+        g.bench_function(format!("{} wall", s.name()), |b| {
+            b.iter_batched(
+                || (prepare(s, model), Vec::with_capacity(64)),
+                |((mut engine, mut world), mut out)| {
+                    run(s, &mut engine, &mut world, &mut out);
+                    black_box(engine.snapshot().attractor_m)
+                },
+                BatchSize::PerIteration,
+            )
+        });
+        if thread_cpu_ns().is_some() {
+            g.bench_function(format!("{} cpu", s.name()), |b| {
+                b.iter_custom(|iters| {
+                    let mut total_ns = 0;
+                    for _ in 0..iters {
+                        let (mut engine, mut world) = prepare(s, model);
+                        let mut out = Vec::with_capacity(64);
+                        let t0 = thread_cpu_ns().unwrap_or(0);
+                        run(s, &mut engine, &mut world, &mut out);
+                        total_ns += thread_cpu_ns().unwrap_or(0).saturating_sub(t0);
+                        black_box(engine.snapshot().attractor_m);
+                    }
+                    Duration::from_nanos(total_ns)
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
 fn per_event(c: &mut Criterion, model: &TrainedDecoder, eeg: &[Frame]) {
     let mut g = c.benchmark_group("engine event");
+    g.warm_up_time(Duration::from_millis(500));
+    g.measurement_time(Duration::from_secs(2));
 
-    // A label pair from an external classifier (OpenViBE), every 56 ms; alternating imagery
-    // and rest so the attractor moves back and forth inside the workspace.
-    let (mut engine, _) = running_engine(None);
-    let mut out = Vec::with_capacity(64);
-    let mut t = 2.0 * DT;
-    let mut k = 0u64;
-    g.bench_function("label pair (external)", |b| {
+    // Any 7 consecutive samples complete exactly one window (7-sample hop): one label pair from
+    // both classifiers, applied to the attractor in the same call.
+    let mut f = Feed::new(Some(model), eeg);
+    g.bench_function("EEG chunk of 7 samples → label (both classifiers)", |b| {
         b.iter(|| {
-            out.clear();
-            t += 7.0 * EEG_DT;
-            k += 1;
-            let pair = LabelPair {
-                imagery: if k % 2 == 0 {
-                    ImageryClass::Imagery
-                } else {
-                    ImageryClass::Rest
-                },
-                imagery_probability: None,
-                clench: false,
-                jaw_probability: None,
-            };
-            let ev = Event::Labels {
-                pair,
-                t_window_end_secs: Some(t),
-            };
-            engine.handle(t, black_box(ev), &mut out).expect("accepted");
+            f.out.clear();
+            f.eeg::<7>();
         })
     });
-
-    // A 3-sample EEG chunk through both classifiers (3/7 of a label on average), on the
-    // calibration's EEG.
-    let (mut engine, _) = running_engine(Some(model));
-    let mut t_first = 2.0 * DT;
-    let mut i = 0usize;
-    let mut chunk = [[0.0; 3]; 3];
-    g.bench_function("EEG chunk of 3 samples (both classifiers)", |b| {
+    let mut f = Feed::new(None, eeg);
+    g.bench_function("label pair (external classifier)", |b| {
         b.iter(|| {
-            out.clear();
-            for f in &mut chunk {
-                *f = eeg[i];
-                i = (i + 1) % eeg.len();
-            }
-            let t = t_first + 2.0 * EEG_DT;
-            let ev = Event::Eeg {
-                t_first_sample_secs: t_first,
-                samples: &chunk,
-            };
-            engine.handle(t, black_box(ev), &mut out).expect("accepted");
-            t_first += 3.0 * EEG_DT;
+            f.out.clear();
+            f.label();
         })
     });
-
-    // The measured configuration and the control tick (controller: τ + LM + clip), at 50 Hz.
-    let (mut engine, q) = running_engine(None);
-    let mut t = DT;
-    g.bench_function("configuration + control tick", |b| {
+    let mut f = Feed::new(None, eeg);
+    g.bench_function("configuration + control tick (τ + LM + clip)", |b| {
         b.iter(|| {
-            out.clear();
-            t += DT;
-            let meas = Event::Configuration { q, q_dot: [0.0; 3] };
-            engine.handle(t, black_box(meas), &mut out).expect("pose");
-            engine.handle(t, Event::Tick, &mut out).expect("tick");
+            f.out.clear();
+            f.tick(DT);
         })
     });
-
+    // The whole label-to-actuation path: label, measurement, tick.
+    let mut f = Feed::new(None, eeg);
+    g.bench_function("external label → actuation", |b| {
+        b.iter(|| {
+            f.out.clear();
+            f.label();
+            f.tick(0.0);
+        })
+    });
+    let mut f = Feed::new(Some(model), eeg);
+    g.bench_function("EEG 7 samples → label → actuation", |b| {
+        b.iter(|| {
+            f.out.clear();
+            f.eeg::<7>();
+            f.tick(0.0);
+        })
+    });
     // What the server takes every snapshot (20 ms): the Engine's state snapshot.
-    g.bench_function("snapshot", |b| b.iter(|| black_box(engine.snapshot())));
+    g.bench_function("snapshot", |b| b.iter(|| black_box(f.engine.snapshot())));
     g.finish();
 }
 
 fn bench(c: &mut Criterion) {
     let (model, eeg) = calibrate();
     report(&model);
-    closed_loop(c, &model);
+    allocations(&model, &eeg);
     per_event(c, &model, &eeg);
+    closed_loop(c, &model);
 }
 
 criterion_group!(benches, bench);

@@ -1,18 +1,25 @@
 //! Load benchmark of the live console (issue 6): WebSocket clients receiving 50 Hz snapshots
-//! from a running console while the control loop runs in real time, and the loop at 200 Hz.
+//! from a running console while the control loop runs in real time, at 50 Hz and at 200 Hz.
 //!
 //! Targets: 20 clients at 50 Hz with p99 frame age under 10 ms, and the control loop's tick
-//! jitter unaffected by them; the loop sustains 200 Hz (`[control] rate_hz = 200`).
+//! jitter unaffected by them; the loop sustains 200 Hz (`[control] rate_hz = 200`) without
+//! missed ticks; a slow client never slows the loop or the other clients.
 //!
 //! Each scenario starts a fresh in-process console (as `softbci serve` and the e2e `Console`
 //! rig build it: the default configuration — simulated robot, signal-level participant with the
-//! demo decoder, free control autostarted and recorded into a temporary folder, clock speed 1)
-//! on a loopback port, runs it for the scenario's
-//! length (`SOFTBCI_WS_LOAD_SECS`, default 30 s) with or without clients, then reads
-//! `loop.missed_ticks`, `loop.jitter_p99_ms` and the live latency from `GET /api/state` (the
+//! demo decoder, free control autostarted and recorded into a temporary folder, clock speed 1,
+//! snapshots at 50 Hz) on 127.0.0.1:0, runs it for the scenario's length
+//! (`SOFTBCI_WS_LOAD_SECS`, default 10 s) with or without clients over real loopback TCP
+//! sockets, then reads `loop.ticks`, `loop.missed_ticks`, `loop.jitter_p99_ms` (lateness of
+//! each wake-up against its absolute deadline) and the live latency from `GET /api/state` (the
 //! loop's figures cover the whole run, the console's start included). The clients run on their
 //! own thread and runtime (as browsers would be other processes); the server has a 2-worker
 //! runtime like `softbci serve`.
+//!
+//! The slow client (scenarios `…-slow`) connects with a 4 KiB receive buffer and never reads:
+//! its socket buffers fill within seconds and the server's write to it blocks for the rest of
+//! the run. At the end it drains what was buffered: a backlog of old frames, then fresh ones —
+//! the server skipped everything in between (latest-value `watch`) instead of queueing it.
 //!
 //! Frame age = the instant a client has read a snapshot message − the instant of the tick whose
 //! engine time `t_secs` it carries (`origin + t_secs / clock_speed`, `origin` being the loop's
@@ -24,8 +31,7 @@
 //! (`/proc/self/task/*/schedstat`) over each scenario.
 //!
 //! Run: `cargo bench -p softbci-server --bench ws_load` (optionally a scenario filter such as
-//! `-- 200hz`). Without `--bench` (e.g. `cargo test
-//! --benches`) it does nothing.
+//! `-- 200hz`). Without `--bench` (e.g. `cargo test --benches`) it does nothing.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -148,42 +154,6 @@ async fn client(
     stats
 }
 
-/// `n` clients on their own thread and runtime; returns their stats and the thread's CPU time.
-fn clients(
-    addr: SocketAddr,
-    origin: Instant,
-    clock_speed: f64,
-    n: usize,
-    secs: f64,
-) -> (Vec<ClientStats>, f64) {
-    std::thread::Builder::new()
-        .name("ws-clients".into())
-        .spawn(move || {
-            let rt = tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-                .expect("client runtime");
-            let cpu0 = thread_cpu_secs("self");
-            let start = Instant::now();
-            let count_from = start + Duration::from_secs(1);
-            let until = start + Duration::from_secs_f64(secs);
-            let stats = rt.block_on(async move {
-                let tasks: Vec<_> = (0..n)
-                    .map(|_| tokio::spawn(client(addr, origin, clock_speed, count_from, until)))
-                    .collect();
-                let mut all = Vec::with_capacity(n);
-                for t in tasks {
-                    all.push(t.await.expect("client task"));
-                }
-                all
-            });
-            (stats, thread_cpu_secs("self") - cpu0)
-        })
-        .expect("client thread")
-        .join()
-        .expect("clients did not panic")
-}
-
 /// CPU time of a thread of this process, s: `self` for the calling thread, or a thread id.
 fn thread_cpu_secs(tid: &str) -> f64 {
     let path = if tid == "self" {
@@ -248,12 +218,140 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i]
 }
 
-struct Scenario {
-    rate_hz: f64,
-    clients: usize,
+/// A client that connects with a tiny receive buffer and then does not read.
+async fn slow_client(
+    addr: SocketAddr,
+) -> tokio_tungstenite::WebSocketStream<tokio::net::TcpStream> {
+    let socket = tokio::net::TcpSocket::new_v4().expect("socket");
+    socket.set_recv_buffer_size(4096).expect("SO_RCVBUF");
+    let stream = socket.connect(addr).await.expect("TCP connects");
+    let (ws, _) = tokio_tungstenite::client_async(format!("ws://{addr}/ws"), stream)
+        .await
+        .expect("WebSocket handshake");
+    ws
 }
 
-fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) {
+/// What the slow client found when it finally read.
+#[derive(Debug, Default)]
+struct Backlog {
+    /// Snapshots older than 100 ms (buffered in the sockets while it did not read).
+    stale: usize,
+    /// Age of the oldest, ms.
+    oldest_ms: f64,
+    /// Age of the first fresh snapshot after the backlog, ms.
+    first_fresh_ms: f64,
+    /// Bytes of the backlog.
+    bytes: usize,
+}
+
+/// Drains the slow client: stale frames until the first fresh one.
+async fn drain(
+    mut ws: tokio_tungstenite::WebSocketStream<tokio::net::TcpStream>,
+    origin: Instant,
+    clock_speed: f64,
+) -> Backlog {
+    let mut b = Backlog {
+        first_fresh_ms: f64::NAN,
+        ..Backlog::default()
+    };
+    let until = Instant::now() + Duration::from_secs(5);
+    while let Ok(Some(Ok(msg))) = tokio::time::timeout_at(until.into(), ws.next()).await {
+        let received = Instant::now();
+        let Message::Text(text) = msg else { continue };
+        let head: Head = serde_json::from_str(&text).expect("JSON");
+        let Some(t) = head.t_secs.filter(|_| head.kind == "snapshot") else {
+            continue;
+        };
+        let age_ms = (received.duration_since(origin).as_secs_f64() - t / clock_speed) * 1e3;
+        if age_ms < 100.0 {
+            b.first_fresh_ms = age_ms;
+            break;
+        }
+        b.stale += 1;
+        b.bytes += text.len();
+        b.oldest_ms = b.oldest_ms.max(age_ms);
+    }
+    b
+}
+
+/// `n` clients (and the slow one, if asked) on their own thread and runtime; returns the
+/// readers' stats, the slow client's backlog and the thread's CPU time.
+fn clients(
+    addr: SocketAddr,
+    origin: Instant,
+    clock_speed: f64,
+    n: usize,
+    slow: bool,
+    secs: f64,
+) -> (Vec<ClientStats>, Option<Backlog>, f64) {
+    std::thread::Builder::new()
+        .name("ws-clients".into())
+        .spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .expect("client runtime");
+            let cpu0 = thread_cpu_secs("self");
+            let start = Instant::now();
+            let count_from = start + Duration::from_secs(1);
+            let until = start
+                + Duration::try_from_secs_f64(secs).expect("SOFTBCI_WS_LOAD_SECS: seconds ≥ 0");
+            let (stats, backlog) = rt.block_on(async move {
+                let slow_ws = if slow {
+                    Some(slow_client(addr).await)
+                } else {
+                    None
+                };
+                let tasks: Vec<_> = (0..n)
+                    .map(|_| tokio::spawn(client(addr, origin, clock_speed, count_from, until)))
+                    .collect();
+                let mut all = Vec::with_capacity(n);
+                for t in tasks {
+                    all.push(t.await.expect("client task"));
+                }
+                let backlog = match slow_ws {
+                    Some(ws) => Some(drain(ws, origin, clock_speed).await),
+                    None => None,
+                };
+                (all, backlog)
+            });
+            (stats, backlog, thread_cpu_secs("self") - cpu0)
+        })
+        .expect("client thread")
+        .join()
+        .expect("clients did not panic")
+}
+
+#[derive(Clone, Copy)]
+struct Scenario {
+    rate_hz: f64,
+    /// Clients that read.
+    readers: usize,
+    /// Plus one that does not.
+    slow: bool,
+}
+
+impl Scenario {
+    fn name(&self) -> String {
+        format!(
+            "{:.0}hz-{}{}",
+            self.rate_hz,
+            self.readers + usize::from(self.slow),
+            if self.slow { "-slow" } else { "" }
+        )
+    }
+}
+
+/// The figures of one scenario.
+struct Figures {
+    name: String,
+    missed: u64,
+    jitter_p99_ms: f64,
+    age_p99_ms: f64,
+    min_rate_hz: f64,
+}
+
+fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) -> Figures {
     let overlay = format!("[control]\nrate_hz = {:.1}\n", s.rate_hz);
     let console = rt.block_on(Console::start(&overlay, n));
     let addr = console.addr;
@@ -263,11 +361,13 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) {
     let cpu0 = process_cpu_secs();
     let loop_tid = thread_id("engine-loop").unwrap_or_else(|| "none".into());
     let loop_cpu0 = thread_cpu_secs(&loop_tid);
-    let (stats, clients_cpu) = if s.clients > 0 {
-        clients(addr, origin, clock_speed, s.clients, secs)
+    let (stats, backlog, clients_cpu) = if s.readers > 0 || s.slow {
+        clients(addr, origin, clock_speed, s.readers, s.slow, secs)
     } else {
-        std::thread::sleep(Duration::from_secs_f64(secs));
-        (Vec::new(), 0.0)
+        std::thread::sleep(
+            Duration::try_from_secs_f64(secs).expect("SOFTBCI_WS_LOAD_SECS: seconds ≥ 0"),
+        );
+        (Vec::new(), None, 0.0)
     };
     let state = rt.block_on(api_state(addr));
     let wall = wall0.elapsed().as_secs_f64();
@@ -275,17 +375,17 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) {
     let loop_cpu = thread_cpu_secs(&loop_tid) - loop_cpu0;
     rt.block_on(console.stop());
 
+    let name = s.name();
     let lp = &state["loop"];
     let e2e = &state["latency"]["end_to_end"];
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    let ticks = lp["ticks"].as_u64().unwrap_or(0);
+    let missed = lp["missed_ticks"].as_u64().unwrap_or(u64::MAX);
     println!(
-        "ws_load rate {:.0} Hz, {} clients, {secs:.0} s: ticks {} missed {} jitter p99 {:.3} ms \
-         max {:.3} ms compute p99 {:.3} ms; live end-to-end latency p50 {:.2} p99 {:.2} max {:.2} \
-         ms (n {})",
-        s.rate_hz,
-        s.clients,
-        lp["ticks"],
-        lp["missed_ticks"],
+        "ws_load {name}, {secs:.0} s: ticks {ticks} missed {missed} ({:.0} Hz achieved); tick \
+         lateness p99 {:.3} ms max {:.3} ms; tick compute p99 {:.3} ms; live end-to-end latency \
+         p50 {:.2} p99 {:.2} max {:.2} ms (n {})",
+        ticks as f64 / wall,
         f(&lp["jitter_p99_ms"]),
         f(&lp["jitter_max_ms"]),
         f(&lp["compute_p99_ms"]),
@@ -295,14 +395,19 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) {
         e2e["count"],
     );
     println!(
-        "ws_load rate {:.0} Hz, {} clients: CPU process {:.2} cores, engine-loop thread {:.1} % \
-         of a core, client thread {:.1} %",
-        s.rate_hz,
-        s.clients,
+        "ws_load {name}: CPU process {:.2} cores, engine-loop thread {:.1} % of a core, client \
+         thread {:.1} %",
         cpu / wall,
         100.0 * loop_cpu / wall,
         100.0 * clients_cpu / wall,
     );
+    let mut figures = Figures {
+        name: name.clone(),
+        missed,
+        jitter_p99_ms: f(&lp["jitter_p99_ms"]),
+        age_p99_ms: f64::NAN,
+        min_rate_hz: f64::NAN,
+    };
     if !stats.is_empty() {
         let mut ages: Vec<f64> = stats
             .iter()
@@ -312,21 +417,35 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) {
         let per_client: Vec<usize> = stats.iter().map(|c| c.snapshots).collect();
         let min = per_client.iter().copied().min().unwrap_or(0);
         let max = per_client.iter().copied().max().unwrap_or(0);
+        figures.age_p99_ms = percentile(&ages, 0.99);
+        figures.min_rate_hz = min as f64 / secs;
         println!(
-            "ws_load rate {:.0} Hz, {} clients: frame age p50 {:.3} ms p99 {:.3} ms max {:.3} ms \
-             over {} frames (target p99 < 10 ms); snapshots per client {min}..{max} ({:.1} Hz), \
-             {:.0} bytes each",
-            s.rate_hz,
-            s.clients,
+            "ws_load {name}: frame age over the {} reading clients p50 {:.3} ms p99 {:.3} ms max \
+             {:.3} ms over {} frames (target p99 < 10 ms); snapshots per client {min}..{max} \
+             (slowest {:.1} Hz), {:.0} bytes each",
+            stats.len(),
             percentile(&ages, 0.5),
-            percentile(&ages, 0.99),
+            figures.age_p99_ms,
             ages.last().copied().unwrap_or(f64::NAN),
             ages.len(),
-            min as f64 / secs,
+            figures.min_rate_hz,
             stats.iter().map(|c| c.bytes).sum::<usize>() as f64
                 / stats.iter().map(|c| c.snapshots).sum::<usize>().max(1) as f64,
         );
     }
+    if let Some(b) = backlog {
+        println!(
+            "ws_load {name}: the slow client, read after {secs:.0} s: {} stale snapshots \
+             buffered ({:.1} KiB, oldest {:.0} ms), then a fresh one {:.2} ms old — the server \
+             skipped the {:.0} snapshots in between",
+            b.stale,
+            b.bytes as f64 / 1024.0,
+            b.oldest_ms,
+            b.first_fresh_ms,
+            (secs * 50.0 - b.stale as f64).max(0.0),
+        );
+    }
+    figures
 }
 
 fn main() {
@@ -339,36 +458,52 @@ fn main() {
     let secs: f64 = std::env::var("SOFTBCI_WS_LOAD_SECS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(30.0);
+        .unwrap_or(10.0);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .expect("server runtime");
     let filter = std::env::args().skip(1).find(|a| !a.starts_with("--"));
+    let sc = |rate_hz, readers, slow| Scenario {
+        rate_hz,
+        readers,
+        slow,
+    };
     let scenarios = [
-        Scenario {
-            rate_hz: 50.0,
-            clients: 0,
-        },
-        Scenario {
-            rate_hz: 50.0,
-            clients: 20,
-        },
-        Scenario {
-            rate_hz: 200.0,
-            clients: 0,
-        },
-        Scenario {
-            rate_hz: 200.0,
-            clients: 20,
-        },
+        sc(50.0, 0, false),
+        sc(50.0, 19, true),
+        sc(200.0, 0, false),
+        sc(200.0, 20, false),
+        sc(200.0, 19, true),
+        sc(200.0, 100, false),
     ];
+    let mut all = Vec::new();
     for (n, s) in scenarios.iter().enumerate() {
-        let name = format!("{}hz-{}", s.rate_hz, s.clients);
-        if filter.as_deref().is_some_and(|f| !name.contains(f)) {
+        if filter.as_deref().is_some_and(|f| !s.name().contains(f)) {
             continue;
         }
-        run(&rt, s, n, secs);
+        all.push(run(&rt, s, n, secs));
+    }
+    // The slow client's effect: the same load with and without it.
+    let by = |name: &str| all.iter().find(|f| f.name == name);
+    if let (Some(fast), Some(slow), Some(idle)) =
+        (by("200hz-20"), by("200hz-20-slow"), by("200hz-0"))
+    {
+        println!(
+            "ws_load slow-client effect at 200 Hz: frame age p99 {:.3} ms (20 readers) vs {:.3} \
+             ms (19 readers + 1 slow); slowest reader {:.1} vs {:.1} Hz; tick lateness p99 \
+             {:.3} ms (no clients) / {:.3} / {:.3} ms; missed ticks {} / {} / {}",
+            fast.age_p99_ms,
+            slow.age_p99_ms,
+            fast.min_rate_hz,
+            slow.min_rate_hz,
+            idle.jitter_p99_ms,
+            fast.jitter_p99_ms,
+            slow.jitter_p99_ms,
+            idle.missed,
+            fast.missed,
+            slow.missed,
+        );
     }
 }
