@@ -628,6 +628,13 @@ impl ControlLoop {
                 "step_secs must be in [1, 3600], got {step_secs}"
             )));
         }
+        // Checked for every kind, like `step_secs`: an invalid value is refused even where
+        // it would not be used.
+        if let Some(d) = req.duration_secs
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(bad(format!("duration_secs must be positive, got {d}")));
+        }
         let steps = || -> Result<Vec<_>, SessionError> {
             match req.setpoints.as_deref().unwrap_or("paper") {
                 "paper" => Ok(paper_sequence(step_secs)),
@@ -664,11 +671,6 @@ impl ControlLoop {
             }),
             "adl_task" => {
                 let duration_secs = req.duration_secs.unwrap_or(120.0);
-                if !(duration_secs.is_finite() && duration_secs > 0.0) {
-                    return Err(bad(format!(
-                        "duration_secs must be positive, got {duration_secs}"
-                    )));
-                }
                 Ok(Protocol::Adl {
                     target_m: ADL_TARGET_M,
                     gains: softbci_core::control::ImpedanceGains::paper_adl(),
