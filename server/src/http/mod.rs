@@ -71,7 +71,22 @@ pub fn router(state: AppState) -> Router {
         .route("/api/openapi.json", get(openapi::openapi_json))
         .route("/ws", get(ws::upgrade))
         .fallback(assets::static_file)
+        // axum's own 405 has an empty body; every error of this API is a JSON message.
+        .method_not_allowed_fallback(method_not_allowed)
         .with_state(state)
+}
+
+/// A method the path does not take.
+async fn method_not_allowed(
+    method: axum::http::Method,
+    uri: axum::http::Uri,
+) -> (axum::http::StatusCode, axum::Json<error::ErrorBody>) {
+    (
+        axum::http::StatusCode::METHOD_NOT_ALLOWED,
+        axum::Json(error::ErrorBody {
+            error: format!("{} does not take {method}", uri.path()),
+        }),
+    )
 }
 
 /// Serves [`router`] on `listener` until `shutdown` is cancelled.
