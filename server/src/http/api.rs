@@ -11,7 +11,7 @@ use tokio::sync::oneshot;
 
 use super::AppState;
 use super::error::{ApiError, ErrorBody};
-use super::extract::{ApiJson, Operator};
+use super::extract::{ApiJson, ApiPath, Operator};
 use crate::live::Request;
 use crate::wire::{
     self, Accepted, AttractorRequest, Health, ImpedanceMsg, ImpedanceRequest, KeyName, KeyRequest,
@@ -123,8 +123,22 @@ pub(crate) fn gains_from_request(req: &ImpedanceRequest) -> Result<ImpedanceGain
             k_par_n_per_m,
             theta_perp_rad,
             kd_ns_per_m,
-        } => ImpedanceGains::oriented(k_perp_n_per_m, k_par_n_per_m, theta_perp_rad, kd_ns_per_m)
-            .map_err(invalid)?,
+        } => {
+            // Checked before rotating: R·diag(k⊥, 0)·Rᵀ can come out with a round-off
+            // eigenvalue just above zero and pass the SPD check.
+            for (field, k) in [
+                ("k_perp_n_per_m", k_perp_n_per_m),
+                ("k_par_n_per_m", k_par_n_per_m),
+            ] {
+                if k.is_nan() || k <= 0.0 {
+                    return Err(ApiError::Invalid(format!(
+                        "{field}: must be a positive stiffness, got {k}"
+                    )));
+                }
+            }
+            ImpedanceGains::oriented(k_perp_n_per_m, k_par_n_per_m, theta_perp_rad, kd_ns_per_m)
+                .map_err(invalid)?
+        }
         ImpedanceRequest::Matrix {
             kp_n_per_m,
             kd_ns_per_m,
@@ -400,7 +414,7 @@ pub(super) async fn list_sessions(State(state): State<AppState>) -> Json<Vec<wir
     responses((status = 200, body = wire::SessionInfo), (status = 404, body = ErrorBody)))]
 pub(super) async fn get_session(
     State(state): State<AppState>,
-    axum::extract::Path(folder): axum::extract::Path<String>,
+    ApiPath(folder): ApiPath<String>,
 ) -> Result<Json<wire::SessionInfo>, ApiError> {
     let active = active_folder(&state);
     let root = state.live.recordings.clone();
@@ -451,7 +465,7 @@ pub(super) async fn train(
     responses((status = 200, body = wire::TrainingResult), (status = 404, body = ErrorBody)))]
 pub(super) async fn get_training(
     State(state): State<AppState>,
-    axum::extract::Path(id): axum::extract::Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<wire::TrainingResult>, ApiError> {
     let t = state
         .trainings

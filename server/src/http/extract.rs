@@ -1,8 +1,12 @@
 //! Extractors: a JSON body whose rejections become [`ApiError`]s (JSON message, 400 for
-//! malformed JSON, 422 for well-formed JSON with invalid content), and the operator check.
+//! malformed JSON, 422 for well-formed JSON with invalid content), path parameters likewise,
+//! and the operator check.
 
 use axum::{
-    extract::{FromRequest, FromRequestParts, Request, rejection::JsonRejection},
+    extract::{
+        FromRequest, FromRequestParts, Request,
+        rejection::{JsonRejection, PathRejection},
+    },
     http::request::Parts,
 };
 
@@ -30,6 +34,25 @@ where
             )),
             Err(e) => Err(ApiError::BadRequest(e.body_text())),
         }
+    }
+}
+
+/// `Path<T>` with softbci's error mapping (axum's own rejection is plain text).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ApiPath<T>(pub T);
+
+impl<T, S> FromRequestParts<S> for ApiPath<T>
+where
+    axum::extract::Path<T>: FromRequestParts<S, Rejection = PathRejection>,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, ApiError> {
+        axum::extract::Path::<T>::from_request_parts(parts, state)
+            .await
+            .map(|axum::extract::Path(v)| Self(v))
+            .map_err(|e| ApiError::BadRequest(e.body_text()))
     }
 }
 
