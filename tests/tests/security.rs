@@ -105,7 +105,25 @@ async fn every_mutating_endpoint_rejects_a_missing_or_wrong_token() {
             checked.push(format!("{} {path}", method.to_uppercase()));
         }
     }
-    assert!(checked.len() >= 13, "{checked:?}");
+    // Every mutating operation of the REST contract (docs/api.md) is in the document: a
+    // missing one would escape this check.
+    checked.sort();
+    let mut expected = [
+        "POST /api/estop",
+        "POST /api/key",
+        "POST /api/model/accept",
+        "POST /api/resume",
+        "POST /api/sessions",
+        "POST /api/sessions/stop",
+        "POST /api/train",
+        "PUT /api/attractor",
+        "PUT /api/impedance",
+        "PUT /api/keyboard",
+        "PUT /api/planner",
+        "PUT /api/setpoint",
+    ];
+    expected.sort_unstable();
+    assert_eq!(checked, expected);
     assert_eq!(observable(&state_json(rig.addr).await), before);
     // With the token the same requests are accepted (so the refusals above were the token's).
     let r = request(
@@ -117,6 +135,11 @@ async fn every_mutating_endpoint_rejects_a_missing_or_wrong_token() {
     )
     .await;
     assert_eq!(r.status, 200, "{}", r.body);
+    // The state is published at the snapshot rate, after the reply.
+    rig.wait_for(std::time::Duration::from_secs(5), "keyboard on", |f| {
+        f.keyboard
+    })
+    .await;
     assert_eq!(state_json(rig.addr).await["keyboard"], true);
     eprintln!("401 checked on {} operations: {checked:?}", checked.len());
     rig.stop().await;
