@@ -93,6 +93,9 @@ return {
   axis: { along_x: [rgb([a0[0] + l, a0[1]]), rgb([a0[0] - l, a0[1]])],
           along_y: [rgb([a0[0], a0[1] + l]), rgb([a0[0], a0[1] - l])] },
   inside, grey,
+  // Nothing else on screen: every visible element other than the canvas.
+  others: [...document.body.querySelectorAll('*')].filter((e) => e !== c && e.tagName !== 'SCRIPT'
+    && getComputedStyle(e).display !== 'none').map((e) => e.id || e.tagName),
 };
 "#;
 
@@ -251,6 +254,7 @@ async fn check_scene(b: &Browser, mirror_x: bool, base_at_top: bool) -> Value {
     let (inside, grey) = (f(&p["inside"]), f(&p["grey"]));
     assert!(inside >= 50.0, "enough workspace probed: {p}");
     assert!(grey / inside >= 0.99, "workspace grey (70,70,70): {p}");
+    assert_eq!(p["others"], json!([]), "nothing but the scene on screen");
     p
 }
 
@@ -455,7 +459,19 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
     rig.stop().await;
 }
 
-/// Waits until the message line `id` starts with `prefix` and returns it.
+/// Clicks `button` and waits until the message line `id` says something starting with `prefix`
+/// (the line is blanked first, so a message left by an earlier click cannot pass for this one);
+/// returns `class|text`.
+async fn clicked(b: &Browser, button: &str, id: &str, prefix: &str) -> String {
+    b.eval(&format!(
+        "document.getElementById({id:?}).textContent = ''; return true;"
+    ))
+    .await;
+    b.click(button).await;
+    message(b, id, prefix).await
+}
+
+/// Waits until the message line `id` starts with `prefix` and returns `class|text`.
 async fn message(b: &Browser, id: &str, prefix: &str) -> String {
     let script = format!(
         "const m = document.getElementById({id:?}); \
@@ -477,8 +493,7 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
 
     // A wrong token is refused at login.
     b.fill("token", "not-the-operator-token").await;
-    b.click("login-btn").await;
-    message(&b, "login-msg", "wrong token").await;
+    clicked(&b, "login-btn", "login-msg", "wrong token").await;
     b.dashboard_login().await;
     b.wait_for(
         "the live stream and the forms filled",
@@ -489,8 +504,7 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
 
     // 422: a negative stiffness; nothing changes.
     b.fill("imp-kp", "-5").await;
-    b.click("impedance-apply").await;
-    let m = message(&b, "impedance-msg", "422 Invalid: ").await;
+    let m = clicked(&b, "impedance-apply", "impedance-msg", "422 Invalid: ").await;
     assert!(m.starts_with("msg error|"), "{m}");
     let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
     assert_eq!(
@@ -503,8 +517,7 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
         .await;
     b.fill("imp-kp01", "400").await;
     b.fill("imp-kp10", "400").await;
-    b.click("impedance-apply").await;
-    message(&b, "impedance-msg", "422 Invalid: ").await;
+    clicked(&b, "impedance-apply", "impedance-msg", "422 Invalid: ").await;
     let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
     assert_eq!(
         imp["kp_n_per_m"],
@@ -514,8 +527,7 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
     // A valid one is applied and said so.
     b.fill("imp-kp01", "20").await;
     b.fill("imp-kp10", "20").await;
-    b.click("impedance-apply").await;
-    message(&b, "impedance-msg", "impedance applied").await;
+    clicked(&b, "impedance-apply", "impedance-msg", "impedance applied").await;
     let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
     assert_eq!(
         imp["kp_n_per_m"],
@@ -525,17 +537,14 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
 
     // 422 from the planner: a 50 mm step is out of range.
     b.fill("pl-step", "50").await;
-    b.click("planner-apply").await;
-    message(&b, "planner-msg", "422 Invalid: ").await;
+    clicked(&b, "planner-apply", "planner-msg", "422 Invalid: ").await;
 
     // 409: nothing to resume from.
-    b.click("resume").await;
-    message(&b, "safety-msg", "409 Conflict: ").await;
+    clicked(&b, "resume", "safety-msg", "409 Conflict: ").await;
 
     // 409: a second session while one runs, naming the running one.
     b.select("session-kind", "free_control").await;
-    b.click("session-start").await;
-    let started = message(&b, "session-msg", "started free control: ").await;
+    let started = clicked(&b, "session-start", "session-msg", "started free control: ").await;
     let folder = started.rsplit(": ").next().unwrap().to_owned();
     b.wait_for(
         "the session in the list",
@@ -543,8 +552,7 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
         &format!("return Boolean(document.querySelector('#sessions tr[data-folder={folder:?}]'));"),
     )
     .await;
-    b.click("session-start").await;
-    let refused = message(&b, "session-msg", "409 Conflict: ").await;
+    let refused = clicked(&b, "session-start", "session-msg", "409 Conflict: ").await;
     assert!(refused.contains(&folder), "{refused}");
     b.screenshot("dashboard-refusals").await;
 
@@ -567,12 +575,16 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
     )
     .await;
 
-    b.click("session-stop").await;
-    message(&b, "session-msg", &format!("stopped {folder}")).await;
+    clicked(
+        &b,
+        "session-stop",
+        "session-msg",
+        &format!("stopped {folder}"),
+    )
+    .await;
     // Logged out, the e-stop says why it cannot act.
     b.click("logout-btn").await;
-    b.click("estop").await;
-    message(&b, "safety-msg", "E-stop needs the operator token").await;
+    clicked(&b, "estop", "safety-msg", "E-stop needs the operator token").await;
 
     b.close().await;
     rig.stop().await;
@@ -833,6 +845,46 @@ async fn live(b: &Browser) -> ([f64; 2], [f64; 2]) {
     (p(&v[0]), p(&v[1]))
 }
 
+/// Runs an imagery calibration from the dashboard's form and waits until the list shows it
+/// complete with its cues; returns its folder.
+async fn calibrate(b: &Browser, trials_per_class: usize, seed: u64) -> String {
+    b.select("session-kind", "imagery_calibration").await;
+    b.fill("opt-trials", &trials_per_class.to_string()).await;
+    b.fill("opt-seed", &seed.to_string()).await;
+    b.fill("opt-note", "P01 browser").await;
+    assert_eq!(
+        b.eval("return document.getElementById('opt-trials').value;")
+            .await,
+        json!(trials_per_class.to_string())
+    );
+    let started = clicked(
+        b,
+        "session-start",
+        "session-msg",
+        "started imagery calibration: ",
+    )
+    .await;
+    let folder = started.rsplit(": ").next().unwrap().to_owned();
+    let row = format!("#sessions tr[data-folder={folder:?}]");
+    let cues = b
+        .wait_for(
+            "the calibration complete in the list",
+            Duration::from_secs(90),
+            &format!(
+                "const r = document.querySelector({row:?}); \
+                 return r && r.classList.contains('complete') ? r.children[6].textContent : null;"
+            ),
+        )
+        .await;
+    let n = trials_per_class;
+    assert_eq!(
+        cues,
+        format!("imagery {n}, rest {n}"),
+        "cues per class in the list"
+    );
+    folder
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_experimenter_calibrates_trains_accepts_and_drives_from_the_dashboard() {
     // The signal-level participant at ×50: 6 + 6 trials (≈ 2 min of protocol) take ≈ 3 s.
@@ -851,26 +903,28 @@ async fn an_experimenter_calibrates_trains_accepts_and_drives_from_the_dashboard
     )
     .await;
 
+    // Bad input first: nothing ticked, then a calibration with too few trials to train on.
+    clicked(
+        &b,
+        "train",
+        "train-msg",
+        "tick at least one calibration session",
+    )
+    .await;
+    let short = calibrate(&b, 2, 1).await;
+    b.click_css(&format!("input[data-folder={short:?}]")).await;
+    let refused = clicked(&b, "train", "train-msg", "422 Invalid: too few trials").await;
+    assert!(refused.starts_with("msg error|"), "{refused}");
+    assert_eq!(
+        b.eval("return [document.getElementById('report').childElementCount, document.getElementById('accept').disabled];")
+            .await,
+        json!([0, true]),
+        "no report, nothing to accept"
+    );
+    b.click_css(&format!("input[data-folder={short:?}]")).await;
+
     // Imagery calibration, 6 trials per class.
-    b.select("session-kind", "imagery_calibration").await;
-    b.fill("opt-trials", "6").await;
-    b.fill("opt-seed", "3").await;
-    b.fill("opt-note", "P01 browser").await;
-    b.click("session-start").await;
-    let started = message(&b, "session-msg", "started imagery calibration: ").await;
-    let calibration = started.rsplit(": ").next().unwrap().to_owned();
-    let row = format!("#sessions tr[data-folder={calibration:?}]");
-    let cues = b
-        .wait_for(
-            "the calibration complete in the list",
-            Duration::from_secs(90),
-            &format!(
-                "const r = document.querySelector({row:?}); \
-                 return r && r.classList.contains('complete') ? r.children[6].textContent : null;"
-            ),
-        )
-        .await;
-    assert_eq!(cues, "imagery 6, rest 6", "cues per class in the list");
+    let calibration = calibrate(&b, 6, 3).await;
 
     // Tick it, train, and read the report.
     b.click_css(&format!("input[data-folder={calibration:?}]"))
@@ -956,8 +1010,7 @@ async fn an_experimenter_calibrates_trains_accepts_and_drives_from_the_dashboard
     b.screenshot("dashboard-training-report").await;
 
     // Accept: the decoder in use is this training.
-    b.click("accept").await;
-    message(&b, "train-msg", &format!("model {id} accepted")).await;
+    clicked(&b, "accept", "train-msg", &format!("model {id} accepted")).await;
     b.wait_for(
         "the decoder shown",
         WAIT,
@@ -972,14 +1025,12 @@ async fn an_experimenter_calibrates_trains_accepts_and_drives_from_the_dashboard
     // Free control toward a goal: the attractor and the robot move.
     b.eval("window.scrollTo(0, 0); return true;").await;
     b.select("session-kind", "free_control").await;
-    b.click("session-start").await;
-    let started = message(&b, "session-msg", "started free control: ").await;
+    let started = clicked(&b, "session-start", "session-msg", "started free control: ").await;
     let free = started.rsplit(": ").next().unwrap().to_owned();
     let (a0, ee0) = live(&b).await;
     b.fill("goal-x", "-15").await;
     b.fill("goal-y", "150").await;
-    b.click("goal-set").await;
-    message(&b, "goal-msg", "goal set").await;
+    clicked(&b, "goal-set", "goal-msg", "goal set").await;
     // The accepted decoder's labels move the attractor, and the robot follows. (Not "to the
     // goal": a decoder from 6 + 6 trials may be poor, and the verdict above says so.)
     b.wait_for(
@@ -1013,23 +1064,32 @@ async fn an_experimenter_calibrates_trains_accepts_and_drives_from_the_dashboard
     b.screenshot("dashboard-free-control").await;
 
     // Stop: both recordings listed, complete, nothing overwritten.
-    b.click("session-stop").await;
-    message(&b, "session-msg", &format!("stopped {free} (complete)")).await;
+    clicked(
+        &b,
+        "session-stop",
+        "session-msg",
+        &format!("stopped {free} (complete)"),
+    )
+    .await;
     let rows = b
         .wait_for(
-            "both sessions complete in the list",
+            "all sessions complete in the list",
             WAIT,
             "const rows = [...document.querySelectorAll('#sessions tr[data-folder]')]; \
-             return rows.length === 2 && rows.every((r) => r.classList.contains('complete')) \
+             return rows.length === 3 && rows.every((r) => r.classList.contains('complete')) \
                ? rows.map((r) => [r.dataset.folder, r.children[2].textContent]) : null;",
         )
         .await;
     assert_eq!(
         rows,
-        json!([[free, "free control"], [calibration, "imagery calibration"]]),
+        json!([
+            [free, "free control"],
+            [calibration, "imagery calibration"],
+            [short, "imagery calibration"]
+        ]),
         "newest first"
     );
-    for folder in [&free, &calibration] {
+    for folder in [&free, &calibration, &short] {
         assert!(rig.recordings.join(folder).join("manifest.json").is_file());
     }
     b.eval("window.scrollTo(0, 0); return true;").await;
