@@ -585,6 +585,7 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
     // Logged out, the e-stop says why it cannot act.
     b.click("logout-btn").await;
     clicked(&b, "estop", "safety-msg", "E-stop needs the operator token").await;
+    b.assert_no_js_errors("/dashboard").await;
 
     b.close().await;
     rig.stop().await;
@@ -806,6 +807,21 @@ async fn the_cue_page_shows_fixation_cues_and_rest_as_the_server_schedules_them(
     cue_run(&b, &rig, GrazKind::Imagery, 5).await;
     cue_run(&b, &rig, GrazKind::Jaw, 6).await;
     b.assert_no_js_errors("/cue").await;
+    // The check sees errors: an uncaught exception and a console.error are reported.
+    b.eval("setTimeout(() => { throw new Error('probe-uncaught'); }, 0); console.error('probe-console'); return true;")
+        .await;
+    let mut errors = Vec::new();
+    let deadline = std::time::Instant::now() + WAIT;
+    while !(errors.iter().any(|e: &String| e.contains("probe-uncaught"))
+        && errors.iter().any(|e| e.contains("probe-console")))
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "probe errors not reported: {errors:?}"
+        );
+        errors.extend(b.js_errors().await);
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     b.close().await;
     rig.stop().await;
 }
