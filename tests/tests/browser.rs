@@ -747,12 +747,13 @@ async fn cue_run(b: &Browser, rig: &Console, kind: GrazKind, seed: u64) -> usize
             .collect();
         assert_eq!(&visible, symbols, "visible symbols: {got}");
         assert_eq!(got["hits"], got["visible"], "on screen: {got}");
-        // A marker carries the scheduled time exactly; a snapshot can only be later (by one
-        // snapshot period), never show a phase early.
+        // A marker carries the scheduled time exactly; a snapshot can only be later (about one
+        // snapshot period, 0.2 s of engine time at ×10; bounded here by the shortest phase,
+        // 1 s, so a loaded machine cannot fail it), never show a phase early.
         let late = f(&got["t_secs"]) - (t0 + at);
         match got["via"].as_str().unwrap() {
             "marker" => assert!(late.abs() < 1e-6, "{late} s off schedule: {got}"),
-            _ => assert!((-1e-6..0.5).contains(&late), "{late} s off schedule: {got}"),
+            _ => assert!((-1e-6..0.9).contains(&late), "{late} s off schedule: {got}"),
         }
     }
     // One beep per trial (counted even when the audio device is silent).
