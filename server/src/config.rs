@@ -66,6 +66,8 @@ pub struct Config {
     pub participant: ParticipantToml,
     /// `[session]`.
     pub session: SessionConfig,
+    /// `[calibration]`: the Graz timings.
+    pub calibration: softbci_core::experiment::graz::GrazConfig,
     /// `[view]`.
     pub view: ViewSettings,
     /// `[robot.*]` device settings (validated into the hardware crate's types).
@@ -243,6 +245,8 @@ pub struct Settings {
     pub view: ViewSettings,
     /// Devices.
     pub sources: crate::sources::Sources,
+    /// Graz calibration timings and default trials per class.
+    pub calibration: softbci_core::experiment::graz::GrazConfig,
 }
 
 fn merge(base: &mut toml::Value, overlay: toml::Value) {
@@ -645,7 +649,11 @@ impl Config {
         let mut world = world;
         // The Engine decodes exactly what the recording stores (see SimWorld).
         world.eeg_edf_range_uv = Some(crate::record::EEG_RANGE_UV);
+        self.calibration
+            .validate()
+            .map_err(|e| invalid("calibration", e.to_string()))?;
         Ok(Settings {
+            calibration: self.calibration,
             sources,
             clock_speed,
             record: self.session.record,

@@ -130,6 +130,8 @@ pub struct LiveConfig {
     pub settings_json: serde_json::Value,
     /// Devices (servos, mocap, EEG and label streams).
     pub sources: crate::sources::Sources,
+    /// Graz calibration timings and default trials per class (`[calibration]`).
+    pub calibration: GrazConfig,
     /// In free control with the simulated participant and no goal from the operator, show a new
     /// random goal every this many seconds (0 = never) so a demo console has something to do.
     pub demo_goal_secs: f64,
@@ -612,8 +614,10 @@ impl ControlLoop {
         let bad = |m: String| SessionError::Invalid(m);
         let graz = |kind| -> Result<Protocol, SessionError> {
             let config = GrazConfig {
-                trials_per_class: req.trials_per_class.unwrap_or(50),
-                ..GrazConfig::default()
+                trials_per_class: req
+                    .trials_per_class
+                    .unwrap_or(self.config.calibration.trials_per_class),
+                ..self.config.calibration
             };
             config.validate().map_err(|e| bad(e.to_string()))?;
             Ok(Protocol::Calibration {

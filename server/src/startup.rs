@@ -75,6 +75,7 @@ pub fn start(
             record: settings.record,
             settings_json: settings.effective_json.clone(),
             sources: settings.sources.clone(),
+            calibration: settings.calibration,
             demo_goal_secs: settings.demo_goal_secs,
         },
         shutdown,

@@ -33,8 +33,12 @@ impl Drop for Rig {
 }
 
 fn rig() -> Rig {
-    let cfg =
-        Config::from_layers(Some(("[sources]\nparticipant = \"label\"\n", "test.toml"))).unwrap();
+    rig_with("")
+}
+
+fn rig_with(overlay: &str) -> Rig {
+    let text = format!("[sources]\nparticipant = \"label\"\n{overlay}");
+    let cfg = Config::from_layers(Some((&text, "test.toml"))).unwrap();
     let mut settings = cfg.validate().unwrap();
     // Sessions record into a fresh temporary folder, never into the source tree.
     settings.recordings = std::env::temp_dir().join(format!(
@@ -347,4 +351,82 @@ async fn the_websocket_sends_the_scene_then_snapshots_to_many_clients() {
     server_shutdown.cancel();
     drop(clients);
     server.await.unwrap().unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_calibration_follows_the_configured_graz_timings() {
+    // Short, distinctive timings, ×10 clock: 4 trials of 1.0 s + 0.25 s rest ≈ 5.6 s engine time.
+    let rig = rig_with(
+        "[server]\nclock_speed = 10.0\n[session]\nautostart = \"none\"\n[calibration]\n\
+         trials_per_class = 7\nlead_in_secs = 0.5\nbeep_secs = 0.3\ncue_secs = 0.5\n\
+         cue_duration_secs = 0.4\ntrial_secs = 1.0\nrest_min_secs = 0.25\nrest_max_secs = 0.25\n\
+         lead_out_secs = 0.1\n",
+    );
+    let mut markers = rig.state.live.markers.subscribe();
+    // The request's trials_per_class overrides the configured 7.
+    let (s, info) = call(
+        &rig,
+        "POST",
+        "/api/sessions",
+        Some(TOKEN),
+        Some(r#"{"kind":"imagery_calibration","trials_per_class":2,"seed":5}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{info}");
+    let mut seen: Vec<(String, f64)> = Vec::new();
+    let collect = async {
+        loop {
+            let text = markers.recv().await.unwrap();
+            let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let kind = m["kind"].as_str().unwrap().to_owned();
+            seen.push((kind.clone(), m["t_secs"].as_f64().unwrap()));
+            if kind == "protocol_ended" {
+                break;
+            }
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(30), collect)
+        .await
+        .expect("the calibration ends");
+    let times = |k: &str| -> Vec<f64> {
+        seen.iter()
+            .filter(|(kind, _)| kind == k)
+            .map(|(_, t)| *t)
+            .collect()
+    };
+    let (fix, beep, cue, off) = (
+        times("fixation"),
+        times("beep"),
+        times("cue"),
+        times("cue_off"),
+    );
+    assert_eq!(fix.len(), 4, "2 trials per class: {seen:?}");
+    assert!(
+        beep.len() == 4 && cue.len() == 4 && off.len() == 4,
+        "{seen:?}"
+    );
+    // Marker times are schedule times on the EEG clock; allow one control period of rounding.
+    let tol = 0.02 + 1e-9;
+    for i in 0..4 {
+        assert!((beep[i] - fix[i] - 0.3).abs() <= tol, "beep {i}: {seen:?}");
+        assert!((cue[i] - fix[i] - 0.5).abs() <= tol, "cue {i}: {seen:?}");
+        assert!(
+            (off[i] - cue[i] - 0.4).abs() <= tol,
+            "cue off {i}: {seen:?}"
+        );
+        if i > 0 {
+            // Trial 1.0 s + rest 0.25 s between fixations.
+            assert!(
+                (fix[i] - fix[i - 1] - 1.25).abs() <= tol,
+                "trial {i}: {seen:?}"
+            );
+        }
+    }
+    // An invalid timing in the file is refused naming the section.
+    let bad = Config::from_layers(Some(("[calibration]\nbeep_secs = 4.0\n", "bad.toml")))
+        .unwrap()
+        .validate()
+        .unwrap_err()
+        .to_string();
+    assert!(bad.contains("calibration") && bad.contains("beep"), "{bad}");
 }
