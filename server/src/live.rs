@@ -5,9 +5,12 @@
 //! Why a thread and not a tokio task: the control tick must not share a scheduler with HTTP and
 //! WebSocket work, or twenty browser tabs would show up as tick jitter. The thread sleeps to
 //! absolute deadlines; a tick that is late by more than a period skips the missed ticks (counted
-//! and shown, never bursted). Everything it publishes is latest-value (`watch`) or lossy
-//! (`broadcast`), everything it receives is drained without waiting, and the recorder sits
-//! behind a bounded queue, so no consumer can slow it down.
+//! and shown, never bursted). Sped up (`clock_speed` ≠ 1, simulated sources only) the clock is
+//! virtual instead: one control period per tick, so an overloaded machine slows the simulation
+//! down rather than stepping the plant over skipped ticks, and a tick counts as missed when its
+//! computation took longer than a real-time period. Everything it publishes is latest-value
+//! (`watch`) or lossy (`broadcast`), everything it receives is drained without waiting, and the
+//! recorder sits behind a bounded queue, so no consumer can slow it down.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -150,7 +153,8 @@ pub struct LiveHandle {
     pub scene_json: Arc<str>,
     /// The scene.
     pub scene: Arc<wire::Scene>,
-    /// Engine clock origin: engine time t = (instant − origin) × clock_speed, in seconds.
+    /// Engine clock origin: engine time t = instant − origin, in seconds, at `clock_speed` 1
+    /// (otherwise the clock is virtual: one control period per tick, paced at `clock_speed`).
     pub origin: Instant,
     /// Engine clock speed.
     pub clock_speed: f64,
@@ -417,6 +421,12 @@ impl ControlLoop {
     fn run(&mut self, shutdown: &CancellationToken) {
         let mut deadline = Instant::now();
         let mut last_snapshot = f64::NEG_INFINITY;
+        // Faster (or slower) than real time the Engine clock is virtual: one control period per
+        // tick, paced by the wall clock at `clock_speed` when the machine keeps up. Config only
+        // allows that speed with simulated sources, which follow the Engine clock.
+        let virtual_clock = (self.clock_speed - 1.0).abs() > 1e-12;
+        let control_period_secs = 1.0 / self.stats.rate_hz;
+        let t_virtual_start = self.now_secs();
         tracing::info!(
             rate_hz = self.stats.rate_hz,
             clock_speed = self.clock_speed,
@@ -430,15 +440,25 @@ impl ControlLoop {
             let woke = Instant::now();
             let late = woke.saturating_duration_since(deadline);
             self.stats.jitter.record(late.as_secs_f64());
-            // Skip (never burst) the ticks we slept through.
             let periods_late = (late.as_nanos() / self.period.as_nanos().max(1)) as u32;
-            if periods_late > 0 {
+            if virtual_clock {
+                // Only simulated sources: when the machine cannot keep up, simulated time
+                // slows down instead of stepping the plant over the ticks it slept through.
+                if periods_late > 0 {
+                    deadline = woke;
+                }
+            } else if periods_late > 0 {
+                // Skip (never burst) the ticks we slept through.
                 self.stats.missed += u64::from(periods_late);
                 deadline += self.period * periods_late;
             }
             deadline += self.period;
 
-            let t = self.now_secs();
+            let t = if virtual_clock {
+                t_virtual_start + self.stats.ticks as f64 * control_period_secs
+            } else {
+                self.now_secs()
+            };
             self.out.clear();
             self.drain_requests(t);
             self.eeg.clear();
@@ -466,7 +486,13 @@ impl ControlLoop {
                 o.publish(t, &self.out, &self.engine);
             }
             self.stats.ticks += 1;
-            self.stats.compute.record(woke.elapsed().as_secs_f64());
+            let compute_secs = woke.elapsed().as_secs_f64();
+            self.stats.compute.record(compute_secs);
+            if virtual_clock && compute_secs > control_period_secs {
+                // On the virtual clock a tick is missed when it would have missed its
+                // deadline in real time.
+                self.stats.missed += 1;
+            }
             let out = std::mem::take(&mut self.out);
             self.publish_outputs(&out);
             self.record(t, &out);
@@ -480,7 +506,11 @@ impl ControlLoop {
                 self.publish_snapshot();
             }
         }
-        let t = self.now_secs();
+        let t = if virtual_clock {
+            t_virtual_start + self.stats.ticks as f64 * control_period_secs
+        } else {
+            self.now_secs()
+        };
         // Motors safe first, then the files.
         let mut out = Vec::new();
         let _ = self
