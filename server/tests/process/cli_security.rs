@@ -132,7 +132,7 @@ fn a_generated_token_is_printed_once_and_never_logged() {
     let mut server = common::spawn(
         Launch {
             args,
-            env: vec![("RUST_LOG", "debug".into())],
+            env: vec![("RUST_LOG", "trace".into())],
             env_remove: vec!["SOFTBCI_TOKEN"],
         },
         Duration::from_secs(60),
@@ -150,9 +150,12 @@ fn a_generated_token_is_printed_once_and_never_logged() {
     exercise(server.addr, &token);
     assert!(server.terminate(Duration::from_secs(20)));
     let out = server.all_output();
+    // The most verbose filter (the console itself has next to no debug events, so this only
+    // proves the log was captured at all).
     assert!(
-        out.iter().any(|l| l.contains("DEBUG")),
-        "debug logging was on"
+        out.iter()
+            .any(|l| l.contains("INFO") && l.contains("control loop started")),
+        "the log was captured: {out:#?}"
     );
     let with_token: Vec<&String> = out.iter().filter(|l| l.contains(&token)).collect();
     assert_eq!(with_token.len(), 1, "{with_token:#?}");

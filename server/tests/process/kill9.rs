@@ -143,10 +143,10 @@ fn kill_9_during_a_recording_loses_at_most_the_unflushed_tail() {
     );
     assert_eq!(started.status, 201, "{}", started.body);
     let folder = started.json()["folder"].as_str().unwrap().to_owned();
-    // Long enough for the first trial's cues (fixation 0 s, beep 2 s, cue 3 s) and several
-    // flushes.
-    let s = wait_state(server.addr, Duration::from_secs(30), "7 s of EEG", |s| {
-        s["session"]["eeg_samples"].as_u64().unwrap_or(0) >= 7 * RATE_HZ as u64
+    // Long enough for several flushes and the first trial's cue on disk: the run starts with
+    // 5 s of rest, then fixation, beep (+2 s) and cue (+3 s, at 8 s); up to 2 s are unflushed.
+    let s = wait_state(server.addr, Duration::from_secs(40), "12 s of EEG", |s| {
+        s["session"]["eeg_samples"].as_u64().unwrap_or(0) >= 12 * RATE_HZ as u64
     });
     assert_eq!(s["session"]["folder"], folder.as_str());
     let before_kill = state(server.addr);

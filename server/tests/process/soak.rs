@@ -1,7 +1,9 @@
 //! Soak: one simulated hour of free control with the signal-level participant (synthetic EEG
 //! through the decoder), the simulated robot and the recorder, on the live driver at 100× real
-//! time (`[server] clock_speed = 100`: about 36 s of wall time). The child's resident memory
-//! and open files are sampled from /proc while the test polls the REST API.
+//! time (`[server] clock_speed = 100`: about 36 s of wall time when the machine keeps up). Sped
+//! up, the loop's clock is virtual (one control period per tick) and a tick counts as missed
+//! when its computation took longer than the real-time period (20 ms). The child's resident
+//! memory and open files are sampled from /proc while the test polls the REST API.
 
 use std::time::{Duration, Instant};
 
