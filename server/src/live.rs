@@ -22,8 +22,11 @@ use softbci_core::engine::{
     Command, Engine, EngineConfig, EngineError, Event, LatencyHistogram, MarkerKind, Output,
     Protocol,
 };
+use softbci_core::experiment::adl::{AdlMonitor, ButtonConfig, Contact, PushButton};
 use softbci_core::experiment::graz::{GrazConfig, GrazKind};
+use softbci_core::experiment::runner::AdlTask;
 use softbci_core::experiment::setpoint::{paper_sequence, random_sequence};
+use softbci_core::model::Vec2;
 use softbci_core::sim::world::{SimWorld, WorldConfig};
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio_util::sync::CancellationToken;
@@ -383,6 +386,50 @@ struct ActiveSession {
     kind: String,
     protocol: String,
     manifest: Manifest,
+    /// The simulated push button of an ADL session with the simulated robot.
+    button: Option<LiveButton>,
+}
+
+/// The ADL push button in the simulated world: its contact force enters the plant, its monitor
+/// measures the task (as `softbci experiment adl` does headless).
+struct LiveButton {
+    button: PushButton,
+    monitor: AdlMonitor,
+    contact: Contact,
+    spraying: bool,
+}
+
+impl LiveButton {
+    /// After the plant stepped to `t`: advance the contact state and the metrics.
+    fn after_step(&mut self, t: f64, world: &SimWorld, attractor_m: [f64; 2]) {
+        let pose = world.plant().ee_pose();
+        let v = world.plant().ee_velocity();
+        let (p, v) = (Vec2::new(pose.x_m, pose.y_m), Vec2::new(v[0], v[1]));
+        self.button.after_step(&p, &v);
+        self.contact = self.button.contact(&p, &v);
+        self.spraying = self
+            .monitor
+            .record(t, &self.contact, &Vec2::from(attractor_m));
+    }
+
+    fn msg(&self) -> wire::AdlMsg {
+        let c = self.button.config();
+        let r = self.monitor.report();
+        wire::AdlMsg {
+            centre_m: c.centre_m,
+            push_dir_rad: c.push_dir_rad,
+            cap_half_width_m: c.cap_half_width_m,
+            travel_m: c.travel_m,
+            depth_m: self.contact.depth_m.max(0.0),
+            normal_force_n: self.contact.normal_n,
+            spraying: self.spraying,
+            time_to_first_spray_s: r.time_to_first_spray_s,
+            spray_duration_s: r.spray_duration_s,
+            sprays: r.sprays,
+            peak_force_n: r.peak_force_n,
+            max_attractor_offset_spraying_m: r.max_attractor_offset_spraying_m,
+        }
+    }
 }
 
 struct ControlLoop {
@@ -471,7 +518,19 @@ impl ControlLoop {
                 Some(world) => {
                     let record_eeg = self.session.as_ref().is_some_and(|s| s.recorder.is_some());
                     let eeg = record_eeg.then_some(&mut self.eeg);
-                    if let Err(e) = world.step(&mut self.engine, t, &mut self.out, eeg) {
+                    let button = self.session.as_mut().and_then(|s| s.button.as_mut());
+                    let stepped = match button {
+                        Some(b) => world
+                            .step_with_force(&mut self.engine, t, &mut self.out, eeg, &b.button)
+                            .map(|_| {
+                                let attractor_m = self.engine.participant_view().attractor_m;
+                                b.after_step(t, world, attractor_m);
+                            }),
+                        None => world
+                            .step(&mut self.engine, t, &mut self.out, eeg)
+                            .map(|_| ()),
+                    };
+                    if let Err(e) = stepped {
                         tracing::error!(error = %e, "simulated robot failed; e-stopping");
                         let _ =
                             self.engine
@@ -705,11 +764,11 @@ impl ControlLoop {
             }),
             "adl_task" => {
                 let duration_secs = req.duration_secs.unwrap_or(120.0);
-                Ok(Protocol::Adl {
-                    target_m: ADL_TARGET_M,
-                    gains: softbci_core::control::ImpedanceGains::paper_adl(),
+                Ok(AdlTask {
                     duration_secs,
-                })
+                    ..AdlTask::default()
+                }
+                .protocol())
             }
             other => Err(bad(format!(
                 "unknown session kind {other:?}: use imagery_calibration, jaw_calibration, \
@@ -771,11 +830,24 @@ impl ControlLoop {
             .as_ref()
             .and_then(|r| Manifest::read(r.folder()).ok())
             .unwrap_or_else(|| placeholder_manifest(&folder, &req.kind));
+        // The button exists only in the simulated world; on the rig it is the real object.
+        let button = (protocol_name == "adl_task" && self.world.is_some())
+            .then(|| {
+                PushButton::new(ButtonConfig::default()).map(|button| LiveButton {
+                    button,
+                    monitor: AdlMonitor::new(ButtonConfig::default(), t),
+                    contact: Contact::default(),
+                    spraying: false,
+                })
+            })
+            .transpose()
+            .map_err(|e| SessionError::Invalid(e.to_string()))?;
         self.session = Some(ActiveSession {
             recorder,
             kind: req.kind,
             protocol: protocol_name,
             manifest: manifest.clone(),
+            button,
         });
         // Published and recorded with this tick's outputs.
         self.out.extend(out);
@@ -787,6 +859,13 @@ impl ControlLoop {
         let session = self.session.take()?;
         let manifest = match session.recorder {
             Some(mut r) => {
+                if let Some(b) = &session.button {
+                    r.send(RecMsg::Line(serde_json::json!({
+                        "type": "adl_report", "t_secs": t,
+                        "button": serde_json::to_value(b.button.config()).unwrap_or_default(),
+                        "report": serde_json::to_value(b.monitor.report()).unwrap_or_default(),
+                    })));
+                }
                 r.send(RecMsg::Line(serde_json::json!({
                     "type": "session_end", "t_secs": t, "complete": complete,
                 })));
@@ -861,6 +940,7 @@ impl ControlLoop {
                     "attractor_m": s.attractor_m, "goal_m": s.goal_m,
                     "axis": format!("{:?}", s.axis).to_lowercase(),
                     "phi_cmd_rad": s.phi_cmd_rad, "phi_unsat_rad": s.phi_unsat_rad,
+                    "adl": session.button.as_ref().map(LiveButton::msg),
                 })));
             }
         }
@@ -906,21 +986,22 @@ impl ControlLoop {
             .as_ref()
             .and_then(|s| s.recorder.as_ref())
             .map_or(0, Recorder::dropped);
-        let frame = StateFrame::from_snapshot(
+        let mut frame = StateFrame::from_snapshot(
             &self.engine.snapshot(),
             self.engine.model(),
             self.stats.msg(dropped),
             self.session_msg(),
         );
+        frame.adl = self
+            .session
+            .as_ref()
+            .and_then(|s| s.button.as_ref())
+            .map(LiveButton::msg);
         let json = to_json(&ServerMsg::Snapshot(Box::new(frame.clone())));
         self.state_tx.send_replace(Arc::new(frame));
         self.frames_tx.send_replace(json);
     }
 }
-
-/// Where the ADL push button is (base frame, m): right of centre near the workspace's lower
-/// edge, reachable with the paper's anisotropic stiffness.
-pub const ADL_TARGET_M: [f64; 2] = [-0.02, 0.146];
 
 fn placeholder_manifest(folder: &str, kind: &str) -> Manifest {
     Manifest {

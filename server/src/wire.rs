@@ -460,6 +460,37 @@ pub struct StateFrame {
     pub session: Option<SessionMsg>,
     /// Setpoint metrics.
     pub setpoint: Option<SetpointMsg>,
+    /// The simulated push button of an ADL session (simulated robot only).
+    pub adl: Option<AdlMsg>,
+}
+
+/// The simulated push button (hairspray nozzle) of an ADL session and its metrics so far.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct AdlMsg {
+    /// Centre of the nozzle cap at rest, base frame, m.
+    pub centre_m: [f64; 2],
+    /// Pressing direction (inward normal of the cap) from the base x axis, rad.
+    pub push_dir_rad: f64,
+    /// Half-width of the cap, m.
+    pub cap_half_width_m: f64,
+    /// Nozzle travel to the hard stop, m.
+    pub travel_m: f64,
+    /// Present nozzle depression, m (0 when not touching).
+    pub depth_m: f64,
+    /// Present normal force, N.
+    pub normal_force_n: f64,
+    /// The valve is open now.
+    pub spraying: bool,
+    /// Time from the task start to the first spray, s.
+    pub time_to_first_spray_s: Option<f64>,
+    /// Total spraying time, s.
+    pub spray_duration_s: f64,
+    /// Valve openings.
+    pub sprays: u32,
+    /// Largest normal force, N.
+    pub peak_force_n: f64,
+    /// Largest attractor offset from the nozzle axis while spraying, m (misalignment tolerated).
+    pub max_attractor_offset_spraying_m: f64,
 }
 
 fn axis_name(a: Axis) -> String {
@@ -573,6 +604,7 @@ impl StateFrame {
             last_control_error: s.last_control_error.clone(),
             loop_stats,
             session,
+            adl: None,
             setpoint: s.setpoint_report.as_ref().map(|r| SetpointMsg {
                 success_rate: r.success_rate,
                 mean_response_time_s: r.mean_response_time_s,

@@ -430,3 +430,53 @@ async fn a_calibration_follows_the_configured_graz_timings() {
         .to_string();
     assert!(bad.contains("calibration") && bad.contains("beep"), "{bad}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_live_adl_session_simulates_the_button_and_measures_the_spray() {
+    let rig = rig_with("[server]\nclock_speed = 20.0\n[session]\nautostart = \"none\"\n");
+    let (s, info) = call(
+        &rig,
+        "POST",
+        "/api/sessions",
+        Some(TOKEN),
+        Some(r#"{"kind":"adl_task","duration_secs":90}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{info}");
+    let folder = info["folder"].as_str().unwrap().to_owned();
+    // The label-level participant steers to the goal behind the nozzle and presses it.
+    let mut state = rig.state.live.state.clone();
+    let first = tokio::time::timeout(Duration::from_secs(60), async {
+        loop {
+            state.changed().await.unwrap();
+            let f = state.borrow().clone();
+            let adl = f.adl.clone().expect("an ADL session shows its button");
+            if let Some(t) = adl.time_to_first_spray_s {
+                return (t, adl);
+            }
+        }
+    })
+    .await
+    .expect("the button sprays within 90 s of task time");
+    let (t_first, adl) = first;
+    assert!((1.0..90.0).contains(&t_first), "first spray at {t_first} s");
+    // Spraying takes at least the valve force (0.8 N for the default button).
+    assert!(adl.peak_force_n >= 0.8, "{adl:?}");
+    assert!(adl.sprays >= 1);
+    let (s, _) = call(&rig, "POST", "/api/sessions/stop", Some(TOKEN), None).await;
+    assert_eq!(s, StatusCode::OK);
+    // Outside the session the button is gone.
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(rig.state.live.state.borrow().adl.is_none());
+    // The recording ends with the task's metrics.
+    let events =
+        std::fs::read_to_string(rig.state.live.recordings.join(&folder).join("events.jsonl"))
+            .unwrap();
+    let report: serde_json::Value = events
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v["type"] == "adl_report")
+        .expect("an adl_report line");
+    let recorded = report["report"]["time_to_first_spray_s"].as_f64().unwrap();
+    assert!((recorded - t_first).abs() < 1e-9, "{report}");
+}

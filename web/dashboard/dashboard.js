@@ -368,6 +368,11 @@ function showBanner(f) {
   byId("protocol").textContent = p
     ? `${p.name.replace(/_/g, " ")} ${p.total > 1 ? `${Math.min(p.index + 1, p.total)}/${p.total}` : ""}${p.cue_phase ? ` · ${p.cue_phase}${p.cue_class ? ` ${p.cue_class}` : ""}` : ""}`
     : "no protocol";
+  if (f.adl) {
+    const a = f.adl;
+    byId("protocol").textContent += ` · button ${fmt(a.normal_force_n, 2)} N${a.spraying ? " SPRAYING" : ""}` +
+      (a.time_to_first_spray_s != null ? ` · first spray at ${fmt(a.time_to_first_spray_s, 1)} s, ${a.sprays}×, ${fmt(a.spray_duration_s, 1)} s` : "");
+  }
   const problems = [];
   if (f.last_control_error) problems.push(`controller: ${f.last_control_error[1]} (t = ${fmt(f.last_control_error[0], 1)} s)`);
   if (f.loop.missed_ticks) problems.push(`${f.loop.missed_ticks} missed ticks`);

@@ -197,6 +197,23 @@
  * @property {LoopMsg} loop
  * @property {SessionMsg|null} session
  * @property {SetpointMsg|null} setpoint
+ * @property {AdlMsg|null} adl The simulated push button of an ADL session (simulated robot).
+ */
+
+/**
+ * @typedef {Object} AdlMsg
+ * @property {[number, number]} centre_m Nozzle cap centre at rest, base frame.
+ * @property {number} push_dir_rad Pressing direction (inward cap normal) from base x.
+ * @property {number} cap_half_width_m
+ * @property {number} travel_m Nozzle travel to the hard stop.
+ * @property {number} depth_m Present depression (0 when not touching).
+ * @property {number} normal_force_n Present normal force.
+ * @property {boolean} spraying The valve is open now.
+ * @property {number|null} time_to_first_spray_s From the task start.
+ * @property {number} spray_duration_s
+ * @property {number} sprays Valve openings.
+ * @property {number} peak_force_n
+ * @property {number} max_attractor_offset_spraying_m Misalignment tolerated while spraying.
  */
 
 /**

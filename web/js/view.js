@@ -16,6 +16,8 @@ export const COLOURS = Object.freeze({
   attractor: "rgb(3,128,82)", // BGR (82,128,3)
   endEffector: "#ffffff",
   axis: "#ffffff",
+  button: "rgb(190,190,190)", // the simulated ADL nozzle (only in an ADL session in simulation)
+  spraying: "rgb(255,165,0)",
 });
 
 /** Pixel sizes of the original 400×400 image (scaled by S/400 when drawn). */
@@ -131,6 +133,25 @@ export function drawView(ctx, w, h, scene, frame) {
     polygon(ctx, t, corners);
     ctx.closePath();
     ctx.fillStyle = COLOURS.robot;
+    ctx.fill();
+  }
+
+  if (frame.adl) {
+    // The nozzle: its cap (depressed by depth_m along the pressing direction n) and its body
+    // behind it, in the base frame so mirroring applies.
+    const b = frame.adl;
+    const n = [Math.cos(b.push_dir_rad), Math.sin(b.push_dir_rad)];
+    const tg = [-n[1], n[0]];
+    const cap = [b.centre_m[0] + b.depth_m * n[0], b.centre_m[1] + b.depth_m * n[1]];
+    const deep = b.travel_m + 0.01 - b.depth_m;
+    const at = (a, d) => [
+      cap[0] + a * tg[0] + d * n[0],
+      cap[1] + a * tg[1] + d * n[1],
+    ];
+    const hw = b.cap_half_width_m;
+    polygon(ctx, t, [at(-hw, 0), at(hw, 0), at(hw, deep), at(-hw, deep)]);
+    ctx.closePath();
+    ctx.fillStyle = b.spraying ? COLOURS.spraying : COLOURS.button;
     ctx.fill();
   }
 
