@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicU8, AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use labstream::{Format, Outlet, StreamInfo};
-use softbci_core::rng::Rng;
+use softbci_core::sim::participant::{Intent, SignalConfig, SignalParticipant};
 use softbci_e2e::Console;
 use softbci_e2e::reliability::{in_private_netns, operator, state_json};
 use softbci_server::live::Request;
@@ -23,7 +23,11 @@ const NORMAL: u8 = 0;
 const STALL: u8 = 1;
 const NAN: u8 = 2;
 
-/// A 3-channel, 125 Hz float32 EEG outlet that pushes in real time from its own thread.
+/// The amplifier's electrodes: the console takes the bipolar derivations FC3−CP3, FCz−CPz and
+/// FC4−CP4 (`[sources] derivations`) by label.
+const ELECTRODES: [&str; 6] = ["FC3", "CP3", "FCz", "CPz", "FC4", "CP4"];
+
+/// A 6-electrode, 125 Hz float32 EEG outlet that pushes in real time from its own thread.
 struct Amplifier {
     mode: Arc<AtomicU8>,
     skip: Arc<AtomicU32>,
@@ -35,7 +39,7 @@ impl Amplifier {
     fn start() -> Self {
         let info = StreamInfo::builder(STREAM, "EEG", Format::Float32)
             .rate(RATE_HZ)
-            .channel_count(3)
+            .channel_labels(ELECTRODES)
             .source_id("softbci-e2e-eeg-1")
             .build()
             .unwrap();
@@ -47,7 +51,11 @@ impl Amplifier {
         let thread = std::thread::Builder::new()
             .name("fake-amplifier".into())
             .spawn(move || {
-                let mut rng = Rng::seed_from_u64(5);
+                // EEG as the demo decoder was calibrated on: the signal-level participant,
+                // alternating 2 s of right-hand imagery and rest (white noise would read as a
+                // jaw clench and never move the attractor). Each derivation is an electrode
+                // over a zero reference.
+                let mut participant = SignalParticipant::new(SignalConfig::default(), 5);
                 let t0 = labstream::clock();
                 let started = Instant::now();
                 let mut next = 0u64;
@@ -64,13 +72,15 @@ impl Amplifier {
                         STALL => next = due,
                         mode => {
                             chunk.clear();
-                            for _ in next..due {
-                                for _ in 0..3 {
-                                    chunk.push(if mode == NAN {
-                                        f32::NAN
-                                    } else {
-                                        (10.0 * rng.normal()) as f32
-                                    });
+                            for k in next..due {
+                                participant.set_intent(if (k / 250) % 2 == 0 {
+                                    Intent::Imagery
+                                } else {
+                                    Intent::Rest
+                                });
+                                let d = participant.sample();
+                                for v in [d[0], 0.0, d[1], 0.0, d[2], 0.0] {
+                                    chunk.push(if mode == NAN { f32::NAN } else { v as f32 });
                                 }
                             }
                             let end = t0 + (due - 1) as f64 / RATE_HZ;
