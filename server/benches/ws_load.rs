@@ -176,6 +176,17 @@ fn thread_id(name: &str) -> Option<String> {
         .map(|e| e.file_name().to_string_lossy().into_owned())
 }
 
+/// The control loop's thread id (it names itself once running, so wait up to a second).
+fn engine_loop_tid() -> String {
+    for _ in 0..100 {
+        if let Some(tid) = thread_id("engine-loop") {
+            return tid;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    "none".into()
+}
+
 /// User + system CPU time of the whole process, s.
 fn process_cpu_secs() -> f64 {
     let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
@@ -218,6 +229,10 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[i]
 }
 
+/// How long the slow client is connected before the readers start, s: at 50 snapshots of
+/// ≈ 4.9 kB per second, the loopback socket buffers (≈ 2.3 MB here) are full after ≈ 10 s.
+const SLOW_FILL_SECS: u64 = 12;
+
 /// A client that connects with a tiny receive buffer and then does not read.
 async fn slow_client(
     addr: SocketAddr,
@@ -240,6 +255,10 @@ struct Backlog {
     oldest_ms: f64,
     /// Age of the first fresh snapshot after the backlog, ms.
     first_fresh_ms: f64,
+    /// Engine time of the last stale snapshot and of the first fresh one, s: the server's
+    /// write to this client was blocked in between.
+    t_last_stale: f64,
+    t_first_fresh: f64,
     /// Bytes of the backlog.
     bytes: usize,
 }
@@ -252,6 +271,8 @@ async fn drain(
 ) -> Backlog {
     let mut b = Backlog {
         first_fresh_ms: f64::NAN,
+        t_last_stale: f64::NAN,
+        t_first_fresh: f64::NAN,
         ..Backlog::default()
     };
     let until = Instant::now() + Duration::from_secs(5);
@@ -265,9 +286,11 @@ async fn drain(
         let age_ms = (received.duration_since(origin).as_secs_f64() - t / clock_speed) * 1e3;
         if age_ms < 100.0 {
             b.first_fresh_ms = age_ms;
+            b.t_first_fresh = t;
             break;
         }
         b.stale += 1;
+        b.t_last_stale = t;
         b.bytes += text.len();
         b.oldest_ms = b.oldest_ms.max(age_ms);
     }
@@ -275,7 +298,9 @@ async fn drain(
 }
 
 /// `n` clients (and the slow one, if asked) on their own thread and runtime; returns the
-/// readers' stats, the slow client's backlog and the thread's CPU time.
+/// readers' stats, the slow client's backlog and the thread's CPU time. The slow client
+/// connects [`SLOW_FILL_SECS`] before the readers, so that the server's write to it is
+/// already blocked (its socket buffers full) while they are measured.
 fn clients(
     addr: SocketAddr,
     origin: Instant,
@@ -292,16 +317,18 @@ fn clients(
                 .build()
                 .expect("client runtime");
             let cpu0 = thread_cpu_secs("self");
-            let start = Instant::now();
-            let count_from = start + Duration::from_secs(1);
-            let until = start
-                + Duration::try_from_secs_f64(secs).expect("SOFTBCI_WS_LOAD_SECS: seconds ≥ 0");
             let (stats, backlog) = rt.block_on(async move {
                 let slow_ws = if slow {
-                    Some(slow_client(addr).await)
+                    let ws = slow_client(addr).await;
+                    tokio::time::sleep(Duration::from_secs(SLOW_FILL_SECS)).await;
+                    Some(ws)
                 } else {
                     None
                 };
+                let start = Instant::now();
+                let count_from = start + Duration::from_secs(1);
+                let until = start
+                    + Duration::try_from_secs_f64(secs).expect("SOFTBCI_WS_LOAD_SECS: seconds ≥ 0");
                 let tasks: Vec<_> = (0..n)
                     .map(|_| tokio::spawn(client(addr, origin, clock_speed, count_from, until)))
                     .collect();
@@ -349,6 +376,8 @@ struct Figures {
     jitter_p99_ms: f64,
     age_p99_ms: f64,
     min_rate_hz: f64,
+    /// How long the server's write to the slow client was blocked, s.
+    slow_blocked_secs: f64,
 }
 
 fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) -> Figures {
@@ -359,7 +388,7 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) -> Figur
     let clock_speed = console.state.live.clock_speed;
     let wall0 = Instant::now();
     let cpu0 = process_cpu_secs();
-    let loop_tid = thread_id("engine-loop").unwrap_or_else(|| "none".into());
+    let loop_tid = engine_loop_tid();
     let loop_cpu0 = thread_cpu_secs(&loop_tid);
     let (stats, backlog, clients_cpu) = if s.readers > 0 || s.slow {
         clients(addr, origin, clock_speed, s.readers, s.slow, secs)
@@ -407,6 +436,7 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) -> Figur
         jitter_p99_ms: f(&lp["jitter_p99_ms"]),
         age_p99_ms: f64::NAN,
         min_rate_hz: f64::NAN,
+        slow_blocked_secs: f64::NAN,
     };
     if !stats.is_empty() {
         let mut ages: Vec<f64> = stats
@@ -420,11 +450,12 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) -> Figur
         figures.age_p99_ms = percentile(&ages, 0.99);
         figures.min_rate_hz = min as f64 / secs;
         println!(
-            "ws_load {name}: frame age over the {} reading clients p50 {:.3} ms p99 {:.3} ms max \
-             {:.3} ms over {} frames (target p99 < 10 ms); snapshots per client {min}..{max} \
+            "ws_load {name}: frame age over the {} reading clients p50 {:.3} ms p90 {:.3} ms p99 \
+             {:.3} ms max {:.3} ms over {} frames (target p99 < 10 ms); snapshots per client {min}..{max} \
              (slowest {:.1} Hz), {:.0} bytes each",
             stats.len(),
             percentile(&ages, 0.5),
+            percentile(&ages, 0.9),
             figures.age_p99_ms,
             ages.last().copied().unwrap_or(f64::NAN),
             ages.len(),
@@ -434,16 +465,22 @@ fn run(rt: &tokio::runtime::Runtime, s: &Scenario, n: usize, secs: f64) -> Figur
         );
     }
     if let Some(b) = backlog {
+        let blocked = b.t_first_fresh - b.t_last_stale;
         println!(
-            "ws_load {name}: the slow client, read after {secs:.0} s: {} stale snapshots \
-             buffered ({:.1} KiB, oldest {:.0} ms), then a fresh one {:.2} ms old — the server \
-             skipped the {:.0} snapshots in between",
+            "ws_load {name}: the slow client, read after {:.0} s: {} stale snapshots buffered \
+             ({:.1} KiB, oldest {:.0} ms), then a fresh one {:.2} ms old: the server's write to \
+             it was blocked for {blocked:.1} s (engine time {:.1} → {:.1} s), skipping ≈ {:.0} \
+             snapshots instead of queueing them",
+            secs + SLOW_FILL_SECS as f64,
             b.stale,
             b.bytes as f64 / 1024.0,
             b.oldest_ms,
             b.first_fresh_ms,
-            (secs * 50.0 - b.stale as f64).max(0.0),
+            b.t_last_stale,
+            b.t_first_fresh,
+            blocked * 50.0,
         );
+        figures.slow_blocked_secs = blocked;
     }
     figures
 }
@@ -491,9 +528,11 @@ fn main() {
         (by("200hz-20"), by("200hz-20-slow"), by("200hz-0"))
     {
         println!(
-            "ws_load slow-client effect at 200 Hz: frame age p99 {:.3} ms (20 readers) vs {:.3} \
-             ms (19 readers + 1 slow); slowest reader {:.1} vs {:.1} Hz; tick lateness p99 \
-             {:.3} ms (no clients) / {:.3} / {:.3} ms; missed ticks {} / {} / {}",
+            "ws_load slow-client effect at 200 Hz (its write blocked {:.1} s): frame age p99 \
+             {:.3} ms (20 readers) vs {:.3} ms (19 readers + 1 slow); slowest reader {:.1} vs \
+             {:.1} Hz; tick lateness p99 {:.3} ms (no clients) / {:.3} / {:.3} ms; missed ticks \
+             {} / {} / {}",
+            slow.slow_blocked_secs,
             fast.age_p99_ms,
             slow.age_p99_ms,
             fast.min_rate_hz,
