@@ -193,12 +193,11 @@ fn kill_9_during_a_recording_loses_at_most_the_unflushed_tail() {
     let k0 = ((chans[0][0] + 1200.0) / 0.1).round() as usize;
     for i in 0..n {
         let want = pattern(k0 + i);
-        for c in 0..3 {
+        for (c, (chan, want)) in chans.iter().zip(want).enumerate() {
             assert!(
-                (chans[c][i] - want[c]).abs() < 0.06,
-                "sample {i} channel {c}: {} on disk, {} streamed",
-                chans[c][i],
-                want[c]
+                (chan[i] - want).abs() < 0.06,
+                "sample {i} channel {c}: {} on disk, {want} streamed",
+                chan[i]
             );
         }
     }

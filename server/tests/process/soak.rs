@@ -82,7 +82,7 @@ fn one_simulated_hour_at_100x_keeps_memory_files_and_ticks_in_bounds() {
             break s;
         }
         assert!(
-            wall.elapsed() < Duration::from_secs_f64(3.0 * SIM_SECS / SPEED + 30.0),
+            wall.elapsed().as_secs_f64() < 3.0 * SIM_SECS / SPEED + 30.0,
             "the simulated hour takes too long: t = {t} s after {:?}",
             wall.elapsed()
         );
