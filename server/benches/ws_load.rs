@@ -77,11 +77,27 @@ impl Console {
             live,
             trainings: Default::default(),
         };
-        let server = tokio::spawn(softbci_server::http::serve(
-            listener,
-            state.clone(),
-            shutdown.clone(),
-        ));
+        let server = if nodelay() {
+            // The A/B check of Nagle's algorithm: the product's router, served on sockets with
+            // TCP_NODELAY (`softbci_server::http::serve` leaves it off).
+            use axum::serve::ListenerExt;
+            let listener = listener.tap_io(|tcp| {
+                let _ = tcp.set_nodelay(true);
+            });
+            let app = softbci_server::http::router(state.clone());
+            let stop = shutdown.clone();
+            tokio::spawn(async move {
+                axum::serve(listener, app)
+                    .with_graceful_shutdown(stop.cancelled_owned())
+                    .await
+            })
+        } else {
+            tokio::spawn(softbci_server::http::serve(
+                listener,
+                state.clone(),
+                shutdown.clone(),
+            ))
+        };
         Self {
             addr,
             state,
@@ -101,6 +117,11 @@ impl Console {
             .expect("control loop did not panic");
         let _ = std::fs::remove_dir_all(&self.recordings);
     }
+}
+
+/// `SOFTBCI_WS_LOAD_NODELAY=1`: serve with TCP_NODELAY on the accepted sockets.
+fn nodelay() -> bool {
+    std::env::var("SOFTBCI_WS_LOAD_NODELAY").is_ok_and(|v| v == "1")
 }
 
 /// What a client saw.
