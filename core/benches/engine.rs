@@ -22,7 +22,7 @@
 //! event on the hot paths, counted with an instrumented global allocator after a warm-up (this
 //! binary has no test harness, and criterion has not started, so no other thread allocates).
 //!
-//! Run: `cargo bench -p softbci-core --bench engine` (about 1.5 min on 2 idle cores).
+//! Run: `cargo bench -p softbci-core --bench engine` (about 2.5 min on 2 cores).
 
 use std::alloc::System;
 use std::hint::black_box;
@@ -419,7 +419,7 @@ fn closed_loop(c: &mut Criterion, model: &TrainedDecoder) {
     g.sample_size(10);
     g.warm_up_time(Duration::from_secs(1));
     for (s, secs) in [
-        (Scenario::FreeMinute, 3),
+        (Scenario::FreeMinute, 6),
         (Scenario::Setpoint(ParticipantLevel::Signal), 20),
     ] {
         g.measurement_time(Duration::from_secs(secs));
