@@ -98,6 +98,15 @@ pub async fn serve(
     state: AppState,
     shutdown: tokio_util::sync::CancellationToken,
 ) -> std::io::Result<()> {
+    use axum::serve::ListenerExt;
+    // Snapshots are small frames written 50 times a second: with Nagle's algorithm a frame
+    // waits for the previous one's ACK (delayed ACK, up to 40 ms), which put the p99 frame age
+    // of 20 clients at 23–25 ms; with TCP_NODELAY it is 4–5 ms (docs/performance.md).
+    let listener = listener.tap_io(|tcp| {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!(error = %e, "TCP_NODELAY not set on a connection");
+        }
+    });
     axum::serve(listener, router(state))
         .with_graceful_shutdown(shutdown.cancelled_owned())
         .await
