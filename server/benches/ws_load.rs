@@ -78,8 +78,9 @@ impl Console {
             trainings: Default::default(),
         };
         let server = if nodelay() {
-            // The A/B check of Nagle's algorithm: the product's router, served on sockets with
-            // TCP_NODELAY (`softbci_server::http::serve` leaves it off).
+            // The A/B check of Nagle's algorithm that found the problem: the product's router on
+            // sockets tapped here with TCP_NODELAY (`softbci_server::http::serve` sets it too
+            // since; both branches now measure the same thing).
             use axum::serve::ListenerExt;
             let listener = listener.tap_io(|tcp| {
                 let _ = tcp.set_nodelay(true);

@@ -563,7 +563,14 @@ impl ControlLoop {
                 let _ = reply.send(m.ok_or(SessionError::NoneRunning));
             }
             if t - last_snapshot >= self.snapshot_period_secs - 1e-4 {
-                last_snapshot = t;
+                // Keep the snapshot phase (a tick woken a little late must not push the next
+                // snapshot a whole tick later: at 50 Hz ticks that dropped frames to ~45 Hz);
+                // after a real gap start again from now.
+                last_snapshot = if t - last_snapshot < 2.0 * self.snapshot_period_secs {
+                    last_snapshot + self.snapshot_period_secs
+                } else {
+                    t
+                };
                 self.publish_snapshot();
             }
         }
