@@ -358,7 +358,8 @@ pub struct LoopMsg {
     pub rate_hz: f64,
     /// Ticks run.
     pub ticks: u64,
-    /// Ticks skipped because the loop was late (never bursted).
+    /// At real time: ticks skipped because the loop was late (never bursted). Sped up (virtual
+    /// clock, simulation only): ticks whose computation took longer than a real-time period.
     pub missed_ticks: u64,
     /// Tick wake-up lateness p99, ms.
     pub jitter_p99_ms: f64,

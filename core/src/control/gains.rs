@@ -56,7 +56,9 @@ fn rot(theta: f64) -> Mat2 {
     Mat2::new(c, -s, s, c)
 }
 
-/// Checks that `m` is finite, symmetric (to 1e-12 of its largest entry) and positive definite.
+/// Checks that `m` is finite, symmetric (to 1e-12 of its largest entry) and positive definite
+/// with a margin: an eigenvalue below 1e-12 of the largest entry is round-off, not stiffness
+/// (a rotated `diag(k, 0)` leaves one of order 1e-14·k).
 ///
 /// # Errors
 ///
@@ -73,8 +75,10 @@ pub fn validate_spd(field: &'static str, m: &Mat2) -> Result<(), ControlError> {
             problem: "not symmetric",
         });
     }
-    // Sylvester's criterion for 2×2.
-    if !(m[(0, 0)] > 0.0 && m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] > 0.0) {
+    // Sylvester's criterion; det = λ₁λ₂ ≤ λ_min·2·scale, so det > 1e-12·scale² keeps λ_min above
+    // round-off of the largest entry.
+    let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+    if !(m[(0, 0)] > 0.0 && det > 1e-12 * scale * scale) {
         return Err(ControlError::NotSpd {
             field,
             problem: "not positive definite",
@@ -165,6 +169,18 @@ impl ImpedanceGains {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_rotated_zero_stiffness_is_not_spd_despite_round_off() {
+        for k_par in [0.0, -0.0, 1e-13] {
+            assert!(
+                ImpedanceGains::oriented(500.0, k_par, 1.31, 1.5).is_err(),
+                "k_par = {k_par}"
+            );
+        }
+        // A small but real stiffness (1e-6 of the other) is still accepted.
+        assert!(ImpedanceGains::oriented(500.0, 5e-4, 1.31, 1.5).is_ok());
+    }
 
     #[test]
     fn oriented_stiffness_matches_the_paper_numbers() {
