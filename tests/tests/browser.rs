@@ -459,6 +459,83 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
     rig.stop().await;
 }
 
+/// The colours at two points near the simulated nozzle of the latest frame's `adl` (or of the
+/// default button when there is none): inside its body next to the cap, and just beside it.
+const NOZZLE: &str = r#"
+const h = window.softbciProjection, c = document.getElementById('view');
+const ctx = c.getContext('2d');
+const rgb = (p) => Array.from(ctx.getImageData(Math.floor(p[0]), Math.floor(p[1]), 1, 1).data.slice(0, 3));
+const side = Math.min(c.width, c.height), ox = (c.width - side) / 2, oy = (c.height - side) / 2;
+const ppm = side / (2 * 0.098);
+const mine = (p) => [ox + side / 2 - p[0] * ppm, oy + p[1] * ppm]; // mirrored, hanging (default)
+const b = h.lastFrame.adl || BUTTON;
+const n = [Math.cos(b.push_dir_rad), Math.sin(b.push_dir_rad)], tg = [-n[1], n[0]];
+const pt = (a, d) => mine([b.centre_m[0] + a * tg[0] + d * n[0], b.centre_m[1] + a * tg[1] + d * n[1]]);
+return { adl: Boolean(h.lastFrame.adl), t: h.lastFrame.t_secs,
+         inside: rgb(pt(0.8 * b.cap_half_width_m, 0.001)),
+         beside: rgb(pt(b.cap_half_width_m + 0.002, 0.001)) };
+"#;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_adl_session_in_simulation_draws_the_nozzle_on_the_projection() {
+    let (rig, b) = open_projection("[session]\nautostart = \"none\"\n", [0.05, 0.17]).await;
+    // The default button, as the server will report it.
+    let button = softbci_core::experiment::adl::ButtonConfig::default();
+    let script = NOZZLE.replace(
+        "BUTTON",
+        &json!({
+            "centre_m": button.centre_m, "push_dir_rad": button.push_dir_rad,
+            "cap_half_width_m": button.cap_half_width_m,
+        })
+        .to_string(),
+    );
+    let grey = [190, 190, 190];
+    let orange = [255, 165, 0];
+    let before = b.eval(&script).await;
+    assert_eq!(before["adl"], false, "{before}");
+    assert!(
+        !close(&rgb(&before["inside"]), grey, 8),
+        "no nozzle outside an ADL session: {before}"
+    );
+    let (s, body) = rest(
+        rig.addr,
+        "POST",
+        "/api/sessions",
+        Some(json!({"kind": "adl_task", "duration_secs": 60})),
+    )
+    .await;
+    assert_eq!(s, 201, "{body}");
+    b.wait_for(
+        "an ADL frame drawn",
+        WAIT,
+        "const h = window.softbciProjection; return Boolean(h.lastFrame.adl) && h.framesDrawn > 0;",
+    )
+    .await;
+    // One more frame so the drawn frame is the ADL one.
+    let t0 = f(&b.eval(&script).await["t"]);
+    b.wait_for(
+        "a newer frame",
+        WAIT,
+        &format!("return window.softbciProjection.lastFrame.t_secs > {t0} + 0.05;"),
+    )
+    .await;
+    let during = b.eval(&script).await;
+    assert_eq!(during["adl"], true, "{during}");
+    let inside = rgb(&during["inside"]);
+    assert!(
+        close(&inside, grey, 8) || close(&inside, orange, 8),
+        "the nozzle body is drawn: {during}"
+    );
+    assert!(
+        !close(&rgb(&during["beside"]), grey, 8),
+        "nothing drawn beside the cap: {during}"
+    );
+    b.screenshot("projection-adl").await;
+    b.assert_no_js_errors("/projection").await;
+    b.close().await;
+    rig.stop().await;
+}
+
 /// Clicks `button` and waits until the message line `id` says something starting with `prefix`
 /// (the line is blanked first, so a message left by an earlier click cannot pass for this one);
 /// returns `class|text`.
