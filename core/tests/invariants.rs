@@ -480,7 +480,12 @@ fn end_effector_force_acts_through_the_jacobian_transpose() {
 fn seed0_setpoints_are_static_equilibria() {
     // shared/spec/setpoints_seed0.csv: φ (6 decimals) → steady state → x, y (mm, 4 decimals),
     // θ and q (6 decimals). The rounding of φ moves the tip by < 1e-8 m.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/setpoints_seed0.csv");
+    // `$SOFTBCI_SHARED_DIR`, else `../shared` beside the project root (as in CI).
+    let shared = std::env::var_os("SOFTBCI_SHARED_DIR").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared"),
+        std::path::PathBuf::from,
+    );
+    let path = shared.join("spec/setpoints_seed0.csv");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let plant = Plant::new(HsaParams::default(), PlantConfig::FAST).unwrap();
     let mut rows = 0;

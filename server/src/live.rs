@@ -603,6 +603,15 @@ impl ControlLoop {
                     if matches!(command, Command::SetGoal(_)) {
                         self.operator_goal = true;
                     }
+                    // Resuming after a servo fault starts the servo driver again first; if the
+                    // servos still fail, the fault stays and the operator is told why.
+                    if matches!(command, Command::Resume)
+                        && let Err(e) = self.devices.restart_motors()
+                    {
+                        let _ =
+                            reply.send(Err(EngineError::Conflict(format!("cannot resume: {e}"))));
+                        continue;
+                    }
                     let mut out = std::mem::take(&mut self.out);
                     let result = self.engine.handle(t, Event::Command(command), &mut out);
                     self.out = out;

@@ -180,11 +180,20 @@ struct Replay {
     lap: u64,
 }
 
+/// What a servo driver restart needs.
+struct MotorRestart {
+    config: softbci_hardware::dynamixel::DynamixelConfig,
+    port: Option<serial2::SerialPort>,
+}
+
 /// The running devices.
 pub struct Devices {
     rx: Receiver<HwEvent>,
     _tx: SyncSender<HwEvent>,
     motors: Option<MotorDriver>,
+    /// How to start the servo driver again after a fault (its config with the zero of the
+    /// first start, and a second handle on the port for the test hook).
+    motor_restart: Option<MotorRestart>,
     _mocap: Option<NatNetReceiver>,
     _lsl: Option<softbci_hardware::lsl::LslEegInlet>,
     lsl_front: Option<LslFrontEnd>,
@@ -257,6 +266,7 @@ impl Devices {
             rx,
             _tx: tx.clone(),
             motors: None,
+            motor_restart: None,
             _mocap: None,
             _lsl: None,
             lsl_front: None,
@@ -268,7 +278,11 @@ impl Devices {
         };
         let started = match &sources.robot {
             RobotChoice::Sim => None,
-            RobotChoice::Dynamixel(cfg) => Some(spawn_dynamixel(cfg, sink(&tx, HwEvent::Motor))),
+            RobotChoice::Dynamixel(cfg) => Some((
+                (**cfg).clone(),
+                None,
+                spawn_dynamixel(cfg, sink(&tx, HwEvent::Motor)),
+            )),
             RobotChoice::DynamixelOnPort(cfg, port) => {
                 let port = port
                     .lock()
@@ -277,17 +291,24 @@ impl Devices {
                     .ok_or_else(|| {
                         SourceError::Motors("the serial port was already used".into())
                     })?;
-                Some(softbci_hardware::dynamixel::spawn_dynamixel_on_port(
-                    port,
-                    cfg,
-                    sink(&tx, HwEvent::Motor),
+                let spare = port.try_clone().ok();
+                Some((
+                    (**cfg).clone(),
+                    spare,
+                    softbci_hardware::dynamixel::spawn_dynamixel_on_port(
+                        port,
+                        cfg,
+                        sink(&tx, HwEvent::Motor),
+                    ),
                 ))
             }
         };
-        if let Some(started) = started {
+        if let Some((mut config, port, started)) = started {
             let (driver, info) = started.map_err(|e| SourceError::Motors(e.to_string()))?;
             tracing::info!(models = ?info.models, zero_ticks = ?info.zero_ticks, "servos ready");
             d.motors = Some(driver);
+            config.zero = softbci_hardware::dynamixel::ZeroSource::Known(info.zero_ticks);
+            d.motor_restart = Some(MotorRestart { config, port });
         }
         if let PoseChoice::NatNet(cfg) = &sources.pose {
             d._mocap = Some(
@@ -515,6 +536,41 @@ impl Devices {
                 eeg.extend(frames);
             }
         }
+    }
+
+    /// Starts the servo driver again if a fault stopped it (the operator's resume), keeping the
+    /// zero positions of the first start. `Ok(false)`: nothing to restart.
+    ///
+    /// # Errors
+    /// [`SourceError::Motors`] if the servos still do not answer or report an error; the
+    /// driver then stays stopped.
+    pub fn restart_motors(&mut self) -> Result<bool, SourceError> {
+        if !self.motors_stopped {
+            return Ok(false);
+        }
+        let Some(r) = self.motor_restart.as_ref() else {
+            return Ok(false);
+        };
+        // The old driver's thread has ended; drop it before the bus is opened again.
+        self.motors = None;
+        let started = match &r.port {
+            None => spawn_dynamixel(&r.config, sink(&self._tx, HwEvent::Motor)),
+            Some(port) => {
+                let port = port.try_clone().map_err(|e| {
+                    SourceError::Motors(format!("cannot reuse the serial port: {e}"))
+                })?;
+                softbci_hardware::dynamixel::spawn_dynamixel_on_port(
+                    port,
+                    &r.config,
+                    sink(&self._tx, HwEvent::Motor),
+                )
+            }
+        };
+        let (driver, info) = started.map_err(|e| SourceError::Motors(e.to_string()))?;
+        tracing::info!(zero_ticks = ?info.zero_ticks, "servos restarted");
+        self.motors = Some(driver);
+        self.motors_stopped = false;
+        Ok(true)
     }
 
     /// Sends the Engine's actuation and make-safe outputs to the servos.

@@ -195,3 +195,62 @@ async fn a_servo_hardware_error_faults_the_console_naming_the_servo() {
     )
     .await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn resume_after_a_servo_fault_restarts_the_driver_once_the_servos_answer() {
+    let (rig, bench) = Console::start_on_emulator("").await;
+    drive(&rig).await;
+    // Untwisted so far (the static pose is the rest pose): the goals are the zero positions.
+    assert_eq!(rig.frame().phi_cmd_rad, [0.0, 0.0]);
+    let zero_goals = goals(&bench.emulator).map(Option::unwrap);
+    // Pull the attractor 10 mm off the (static) measured pose so the motors hold a twist.
+    for _ in 0..50 {
+        let r = operator(rig.addr, "POST", "/api/key", r#"{"key":"positive"}"#).await;
+        assert_eq!(r.status, 200, "{}", r.body);
+    }
+    let f = rig
+        .wait_for(T, "a twist on the motors", |f| {
+            f.phi_present_rad
+                .is_some_and(|p| p.iter().any(|x| x.abs() > 0.05))
+        })
+        .await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let phi_before = rig
+        .frame()
+        .phi_present_rad
+        .unwrap_or(f.phi_present_rad.unwrap());
+    bench.emulator.set_silent(true);
+    rig.wait_for(T, "the servo fault", faulted).await;
+    // Still silent: the resume is refused with the reason, and the console stays faulted.
+    let r = operator(rig.addr, "POST", "/api/resume", "").await;
+    assert_eq!(r.status, 409, "{}", r.body);
+    let msg = r.error_message().unwrap_or_default();
+    assert!(msg.contains("cannot resume"), "{msg}");
+    assert!(faulted(&rig.frame()));
+    // The servos answer again: resume restarts the driver and control goes on.
+    bench.emulator.set_silent(false);
+    let r = operator(rig.addr, "POST", "/api/resume", "").await;
+    assert_eq!(r.status, 200, "{}", r.body);
+    rig.wait_for(T, "running again", running).await;
+    let deadline = Instant::now() + T;
+    while !all_torque(&bench.emulator, true) {
+        assert!(Instant::now() < deadline, "torque not back on");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    // The restarted driver kept the zero of the first start. Resume restarts the attractor at
+    // the end effector, so φ = 0 is commanded again: its goals are the first start's zero
+    // positions, not the twisted positions the motors were left at (a re-zeroed driver would
+    // write those, ≈ 100 ticks away for the 0.16 rad twist).
+    assert!(phi_before.iter().any(|p| p.abs() > 0.05), "{phi_before:?}");
+    rig.wait_for(T, "φ = 0 commanded", |f| f.phi_cmd_rad == [0.0, 0.0])
+        .await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let after = goals(&bench.emulator).map(Option::unwrap);
+    for (a, z) in after.iter().zip(zero_goals.iter()) {
+        assert!((a - z).abs() <= 2, "goals {after:?} vs zero {zero_goals:?}");
+    }
+    // And the operator can drive again.
+    let key = operator(rig.addr, "POST", "/api/key", r#"{"key":"positive"}"#).await;
+    assert_eq!(key.status, 200, "{}", key.body);
+    rig.stop().await;
+}

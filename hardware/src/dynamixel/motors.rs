@@ -34,6 +34,10 @@ pub enum ZeroSource {
     ReadAtStart,
     /// The calibration file (`calibration_file`), checked against the present positions.
     File,
+    /// Zero positions already known: a driver restarted after a fault keeps the zero of its
+    /// first start. A motor further from it than `phi_max_rad + max_zero_offset_rad` (e.g. a
+    /// servo power cycle reset its multi-turn count) refuses the start.
+    Known([i32; 4]),
 }
 
 /// `[robot.dynamixel]`: everything about the servo bus. Defaults match the original rig.
@@ -312,6 +316,20 @@ impl DynamixelMotors {
         let present = self.present_ticks()?;
         self.zero_ticks = match config.zero {
             ZeroSource::ReadAtStart => present,
+            ZeroSource::Known(known) => {
+                let limit_rad = config.phi_max_rad + config.max_zero_offset_rad;
+                for i in 0..4 {
+                    let offset_rad = rad_from_ticks(known[i], present[i]);
+                    if offset_rad.abs() > limit_rad {
+                        return Err(MotorError::NotAtRest {
+                            id: self.ids[i],
+                            offset_rad,
+                            limit_rad,
+                        });
+                    }
+                }
+                known
+            }
             ZeroSource::File => {
                 let cal = Calibration::load(&config.calibration_file)?;
                 if cal.ids != self.ids {
