@@ -22,7 +22,7 @@ use softbci_core::engine::{
     Command, Engine, EngineConfig, EngineError, Event, LatencyHistogram, MarkerKind, Output,
     Protocol,
 };
-use softbci_core::experiment::adl::{AdlMonitor, ButtonConfig, Contact, PushButton};
+use softbci_core::experiment::adl::{ButtonConfig, ButtonTask};
 use softbci_core::experiment::graz::{GrazConfig, GrazKind};
 use softbci_core::experiment::runner::AdlTask;
 use softbci_core::experiment::setpoint::{paper_sequence, random_sequence};
@@ -390,39 +390,23 @@ struct ActiveSession {
     button: Option<LiveButton>,
 }
 
-/// The ADL push button in the simulated world: its contact force enters the plant, its monitor
-/// measures the task (as `softbci experiment adl` does headless).
-struct LiveButton {
-    button: PushButton,
-    monitor: AdlMonitor,
-    contact: Contact,
-    spraying: bool,
-}
+/// The ADL push button in the simulated world (the same [`ButtonTask`] that
+/// `softbci experiment adl` steps headless).
+struct LiveButton(ButtonTask);
 
 impl LiveButton {
-    /// After the plant stepped to `t`: advance the contact state and the metrics.
-    fn after_step(&mut self, t: f64, world: &SimWorld, attractor_m: [f64; 2]) {
-        let pose = world.plant().ee_pose();
-        let v = world.plant().ee_velocity();
-        let (p, v) = (Vec2::new(pose.x_m, pose.y_m), Vec2::new(v[0], v[1]));
-        self.button.after_step(&p, &v);
-        self.contact = self.button.contact(&p, &v);
-        self.spraying = self
-            .monitor
-            .record(t, &self.contact, &Vec2::from(attractor_m));
-    }
-
     fn msg(&self) -> wire::AdlMsg {
-        let c = self.button.config();
-        let r = self.monitor.report();
+        let t = &self.0;
+        let c = t.button.config();
+        let r = t.monitor.report();
         wire::AdlMsg {
             centre_m: c.centre_m,
             push_dir_rad: c.push_dir_rad,
             cap_half_width_m: c.cap_half_width_m,
             travel_m: c.travel_m,
-            depth_m: self.contact.depth_m.max(0.0),
-            normal_force_n: self.contact.normal_n,
-            spraying: self.spraying,
+            depth_m: t.contact.depth_m.max(0.0),
+            normal_force_n: t.contact.normal_n,
+            spraying: t.spraying,
             time_to_first_spray_s: r.time_to_first_spray_s,
             spray_duration_s: r.spray_duration_s,
             sprays: r.sprays,
@@ -521,10 +505,16 @@ impl ControlLoop {
                     let button = self.session.as_mut().and_then(|s| s.button.as_mut());
                     let stepped = match button {
                         Some(b) => world
-                            .step_with_force(&mut self.engine, t, &mut self.out, eeg, &b.button)
+                            .step_with_force(&mut self.engine, t, &mut self.out, eeg, &b.0.button)
                             .map(|_| {
                                 let attractor_m = self.engine.participant_view().attractor_m;
-                                b.after_step(t, world, attractor_m);
+                                let plant = world.plant();
+                                b.0.after_step(
+                                    t,
+                                    &plant.ee_pose(),
+                                    &plant.ee_velocity(),
+                                    &Vec2::from(attractor_m),
+                                );
                             }),
                         None => world
                             .step(&mut self.engine, t, &mut self.out, eeg)
@@ -848,14 +838,7 @@ impl ControlLoop {
             .unwrap_or_else(|| placeholder_manifest(&folder, &req.kind));
         // The button exists only in the simulated world; on the rig it is the real object.
         let button = (protocol_name == "adl_task" && self.world.is_some())
-            .then(|| {
-                PushButton::new(ButtonConfig::default()).map(|button| LiveButton {
-                    button,
-                    monitor: AdlMonitor::new(ButtonConfig::default(), t),
-                    contact: Contact::default(),
-                    spraying: false,
-                })
-            })
+            .then(|| ButtonTask::new(ButtonConfig::default(), t).map(LiveButton))
             .transpose()
             .map_err(|e| SessionError::Invalid(e.to_string()))?;
         self.session = Some(ActiveSession {
@@ -875,7 +858,7 @@ impl ControlLoop {
         let session = self.session.take()?;
         let manifest = match session.recorder {
             Some(mut r) => {
-                if let Some(b) = &session.button {
+                if let Some(LiveButton(b)) = &session.button {
                     r.send(RecMsg::Line(serde_json::json!({
                         "type": "adl_report", "t_secs": t,
                         "button": serde_json::to_value(b.button.config()).unwrap_or_default(),

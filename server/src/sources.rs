@@ -180,6 +180,20 @@ struct Replay {
     lap: u64,
 }
 
+/// Starts the servo driver on `config.port`, or on `port` when given (the test hook).
+fn spawn_motors(
+    config: &softbci_hardware::dynamixel::DynamixelConfig,
+    port: Option<serial2::SerialPort>,
+    tx: &SyncSender<HwEvent>,
+) -> Result<(MotorDriver, softbci_hardware::dynamixel::StartInfo), SourceError> {
+    let sink = sink(tx, HwEvent::Motor);
+    match port {
+        None => spawn_dynamixel(config, sink),
+        Some(port) => softbci_hardware::dynamixel::spawn_dynamixel_on_port(port, config, sink),
+    }
+    .map_err(|e| SourceError::Motors(e.to_string()))
+}
+
 /// What a servo driver restart needs.
 struct MotorRestart {
     config: softbci_hardware::dynamixel::DynamixelConfig,
@@ -276,13 +290,9 @@ impl Devices {
             servo: None,
             motors_stopped: false,
         };
-        let started = match &sources.robot {
+        let motors = match &sources.robot {
             RobotChoice::Sim => None,
-            RobotChoice::Dynamixel(cfg) => Some((
-                (**cfg).clone(),
-                None,
-                spawn_dynamixel(cfg, sink(&tx, HwEvent::Motor)),
-            )),
+            RobotChoice::Dynamixel(cfg) => Some(((**cfg).clone(), None)),
             RobotChoice::DynamixelOnPort(cfg, port) => {
                 let port = port
                     .lock()
@@ -291,24 +301,20 @@ impl Devices {
                     .ok_or_else(|| {
                         SourceError::Motors("the serial port was already used".into())
                     })?;
-                let spare = port.try_clone().ok();
-                Some((
-                    (**cfg).clone(),
-                    spare,
-                    softbci_hardware::dynamixel::spawn_dynamixel_on_port(
-                        port,
-                        cfg,
-                        sink(&tx, HwEvent::Motor),
-                    ),
-                ))
+                Some(((**cfg).clone(), Some(port)))
             }
         };
-        if let Some((mut config, port, started)) = started {
-            let (driver, info) = started.map_err(|e| SourceError::Motors(e.to_string()))?;
+        if let Some((mut config, port)) = motors {
+            // A second handle on a given port, for a restart after a fault.
+            let spare = port.as_ref().and_then(|p| p.try_clone().ok());
+            let (driver, info) = spawn_motors(&config, port, &tx)?;
             tracing::info!(models = ?info.models, zero_ticks = ?info.zero_ticks, "servos ready");
             d.motors = Some(driver);
             config.zero = softbci_hardware::dynamixel::ZeroSource::Known(info.zero_ticks);
-            d.motor_restart = Some(MotorRestart { config, port });
+            d.motor_restart = Some(MotorRestart {
+                config,
+                port: spare,
+            });
         }
         if let PoseChoice::NatNet(cfg) = &sources.pose {
             d._mocap = Some(
@@ -553,20 +559,13 @@ impl Devices {
         };
         // The old driver's thread has ended; drop it before the bus is opened again.
         self.motors = None;
-        let started = match &r.port {
-            None => spawn_dynamixel(&r.config, sink(&self._tx, HwEvent::Motor)),
-            Some(port) => {
-                let port = port.try_clone().map_err(|e| {
-                    SourceError::Motors(format!("cannot reuse the serial port: {e}"))
-                })?;
-                softbci_hardware::dynamixel::spawn_dynamixel_on_port(
-                    port,
-                    &r.config,
-                    sink(&self._tx, HwEvent::Motor),
-                )
-            }
-        };
-        let (driver, info) = started.map_err(|e| SourceError::Motors(e.to_string()))?;
+        let port = r
+            .port
+            .as_ref()
+            .map(serial2::SerialPort::try_clone)
+            .transpose()
+            .map_err(|e| SourceError::Motors(format!("cannot reuse the serial port: {e}")))?;
+        let (driver, info) = spawn_motors(&r.config, port, &self._tx)?;
         tracing::info!(zero_ticks = ?info.zero_ticks, "servos restarted");
         self.motors = Some(driver);
         self.motors_stopped = false;

@@ -475,6 +475,53 @@ impl AdlMonitor {
     }
 }
 
+/// A push button in a simulated run and the task's metrics: what `softbci experiment adl` and
+/// the live console's ADL session both step. The button is the plant's external force during
+/// the step; [`ButtonTask::after_step`] then advances its contact state and the monitor.
+#[derive(Debug, Clone, Copy)]
+pub struct ButtonTask {
+    /// The button (pass it to the plant step as the external force).
+    pub button: PushButton,
+    /// The task's metrics.
+    pub monitor: AdlMonitor,
+    /// Contact after the last step.
+    pub contact: Contact,
+    /// The button sprayed after the last step.
+    pub spraying: bool,
+}
+
+impl ButtonTask {
+    /// A button at rest, its task started at `t0_secs`.
+    ///
+    /// # Errors
+    /// [`AdlError`] if the configuration is invalid.
+    pub fn new(config: ButtonConfig, t0_secs: f64) -> Result<Self, AdlError> {
+        Ok(Self {
+            button: PushButton::new(config)?,
+            monitor: AdlMonitor::new(config, t0_secs),
+            contact: Contact::default(),
+            spraying: false,
+        })
+    }
+
+    /// After the plant stepped to `t_secs` with the end effector at `pose` moving at
+    /// `velocity`, the attractor at `attractor_m`: advances the contact and the metrics and
+    /// returns whether the button sprays.
+    pub fn after_step(
+        &mut self,
+        t_secs: f64,
+        pose: &Pose,
+        velocity: &Vec3,
+        attractor_m: &Vec2,
+    ) -> bool {
+        let (p, v) = planar(pose, velocity);
+        self.button.after_step(&p, &v);
+        self.contact = self.button.contact(&p, &v);
+        self.spraying = self.monitor.record(t_secs, &self.contact, attractor_m);
+        self.spraying
+    }
+}
+
 /// The end-effector position and velocity of a pose and velocity (helper for callers that hold
 /// [`Pose`]s).
 pub fn planar(pose: &Pose, velocity: &Vec3) -> (Vec2, Vec2) {

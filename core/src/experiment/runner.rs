@@ -18,7 +18,7 @@ use crate::decode::{DecoderConfig, TrainedDecoder};
 use crate::engine::{
     Command, Counters, Engine, EngineBuildError, EngineConfig, Event, MarkerKind, Output, Protocol,
 };
-use crate::experiment::adl::{AdlError, AdlMonitor, AdlReport, ButtonConfig, PushButton};
+use crate::experiment::adl::{AdlError, AdlReport, ButtonConfig, ButtonTask, PushButton};
 use crate::experiment::graz::{GrazConfig, GrazKind};
 use crate::experiment::setpoint::{SetpointReport, SetpointStep};
 use crate::model::Vec2;
@@ -361,10 +361,7 @@ pub fn run(config: &RunConfig, progress: &mut dyn FnMut(Progress)) -> Result<Run
                     "ADL depth and duration must be finite".into(),
                 ));
             }
-            (
-                a.protocol(),
-                Some((PushButton::new(a.button)?, AdlMonitor::new(a.button, t0))),
-            )
+            (a.protocol(), Some(ButtonTask::new(a.button, t0)?))
         }
     };
     out.clear();
@@ -385,17 +382,13 @@ pub fn run(config: &RunConfig, progress: &mut dyn FnMut(Progress)) -> Result<Run
         let t = k as f64 * dt;
         out.clear();
         let (force_n, spraying) = match button.as_mut() {
-            Some((b, monitor)) => {
-                world.step_with_force(&mut engine, t, &mut out, None, &*b)?;
-                let pose = world.plant().ee_pose();
-                let v = world.plant().ee_velocity();
-                let (p, v) = (Vec2::new(pose.x_m, pose.y_m), Vec2::new(v[0], v[1]));
-                b.after_step(&p, &v);
-                let contact = b.contact(&p, &v);
+            Some(task) => {
+                world.step_with_force(&mut engine, t, &mut out, None, &task.button)?;
                 let att = Vec2::from(engine.participant_view().attractor_m);
-                let spraying = monitor.record(t, &contact, &att);
-                adl_report = Some(monitor.report());
-                (contact.normal_n, spraying)
+                let plant = world.plant();
+                let spraying = task.after_step(t, &plant.ee_pose(), &plant.ee_velocity(), &att);
+                adl_report = Some(task.monitor.report());
+                (task.contact.normal_n, spraying)
             }
             None => {
                 world.step_with_force(&mut engine, t, &mut out, None, &NoForce)?;
