@@ -446,6 +446,8 @@ async fn a_live_adl_session_simulates_the_button_and_measures_the_spray() {
     let folder = info["folder"].as_str().unwrap().to_owned();
     // The label-level participant steers to the goal behind the nozzle and presses it.
     let mut state = rig.state.live.state.clone();
+    // The frame published before the start counts as seen: the next one is from the session.
+    state.borrow_and_update();
     let first = tokio::time::timeout(Duration::from_secs(60), async {
         loop {
             state.changed().await.unwrap();
