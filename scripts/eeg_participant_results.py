@@ -87,7 +87,11 @@ def main():
         img_acc, _ = agg(eeg, "online_imagery_accuracy")
         img_ba, _ = agg(eeg, "online_imagery_balanced_accuracy")
         jaw_ba, _ = agg(eeg, "online_jaw_balanced_accuracy")
-        label = run(
+        rho, _ = agg(eeg, "online_imagery_error_correlation")
+        # No balanced accuracy when the participant never played one of the classes during the
+        # task (e.g. imagery all along, never getting there): no label-level twin to match.
+        none = {"aggregate": {}}
+        label = none if img_ba is None or jaw_ba is None else run(
             a.bin,
             [
                 "--participant", "label",
@@ -97,8 +101,7 @@ def main():
             ],
             os.path.join(a.out, f"label-{s}"),
         )
-        rho, _ = agg(eeg, "online_imagery_error_correlation")
-        bursty = run(
+        bursty = none if img_ba is None or jaw_ba is None or rho is None else run(
             a.bin,
             [
                 "--participant", "label",
@@ -152,7 +155,8 @@ def main():
           "| label, same acc., indep.: success [%] | response [s] "
           "| label, same acc. and corr.: success [%] | response [s] | imagery reuse |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    for r in sorted(rows, key=lambda r: r["online_imagery_balanced_accuracy"]):
+    for r in sorted(rows, key=lambda r: (r["online_imagery_balanced_accuracy"] or 0.0,
+                                         r["subject"])):
         es, ess = r["eeg_success_rate"]
         et, ets = r["eeg_response_time_s"]
         ls, lss = r["label_success_rate"]

@@ -9,7 +9,7 @@ use softbci_core::decode::crossval::stratified_folds;
 use softbci_core::decode::ica::{FastIca, FastIcaOptions};
 use softbci_core::decode::lda::ledoit_wolf_shrinkage;
 use softbci_core::decode::metrics::{binary_metrics, binom_ppf};
-use softbci_core::decode::{Lda, LdaKind};
+use softbci_core::decode::{ClassPrior, Lda, LdaKind, LdaSpec};
 use softbci_core::dsp::Frame;
 use softbci_core::nalgebra::Matrix3;
 
@@ -47,10 +47,19 @@ fn lda_matches_scikit_learn() {
         .map(|v| v.as_u64() == Some(1))
         .collect();
     let xt = rows(&g["x_test"]);
-    for case in g["cases"].as_array().unwrap() {
+    let cases = g["cases"].as_array().unwrap();
+    assert_eq!(
+        cases.len(),
+        4,
+        "plain, ledoit_wolf and their balanced twins"
+    );
+    for case in cases {
+        // `*_balanced`: scikit-learn's `priors=[0.5, 0.5]` on the 120/80 classes.
         let kind = match case["kind"].as_str().unwrap() {
-            "plain" => LdaKind::Plain,
-            "ledoit_wolf" => LdaKind::LedoitWolf,
+            "plain" => LdaSpec::from(LdaKind::Plain),
+            "ledoit_wolf" => LdaKind::LedoitWolf.into(),
+            "plain_balanced" => LdaSpec::new(LdaKind::Plain, ClassPrior::Balanced),
+            "ledoit_wolf_balanced" => LdaSpec::new(LdaKind::LedoitWolf, ClassPrior::Balanced),
             other => panic!("unknown kind {other}"),
         };
         let lda = Lda::fit(&x, &y, kind).unwrap();

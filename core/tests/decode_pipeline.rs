@@ -5,9 +5,9 @@
 
 use proptest::prelude::*;
 use softbci_core::decode::{
-    Cue, CueLabel, DecodeError, DecodedWindow, DecoderConfig, IcaConfig, IcaRemoval, ModelError,
-    PipelineChoice, PipelineKind, StreamingDecoder, TrainError, TrainedDecoder, TrainingRecording,
-    pseudo_online, train, trial_features,
+    ClassPrior, Cue, CueLabel, DecodeError, DecodedWindow, DecoderConfig, IcaConfig, IcaRemoval,
+    ModelError, PipelineChoice, PipelineKind, StreamingDecoder, TrainError, TrainedDecoder,
+    TrainingRecording, pseudo_online, train, trial_features,
 };
 use softbci_core::dsp::FeatureExtractor;
 use softbci_core::rng::Rng;
@@ -669,4 +669,47 @@ fn a_decoder_at_chance_is_flagged() {
         "{:?}",
         report.warnings
     );
+}
+
+#[test]
+fn class_priors_are_balanced_by_default_stored_with_the_model_and_old_models_read_as_empirical() {
+    // Twice as many rest trials as imagery trials, as in PhysioNet's runs.
+    let labels: Vec<CueLabel> = (0..36)
+        .map(|k| {
+            if k % 3 == 2 {
+                CueLabel::Imagery
+            } else {
+                CueLabel::Rest
+            }
+        })
+        .collect();
+    let rec = synthetic(11, &labels);
+    assert_eq!(DecoderConfig::paper().prior, ClassPrior::Balanced);
+    let (balanced, _) = train(std::slice::from_ref(&rec), &imagery_config()).unwrap();
+    let empirical_config = DecoderConfig {
+        prior: ClassPrior::Empirical,
+        ..imagery_config()
+    };
+    let (empirical, _) = train(&[rec], &empirical_config).unwrap();
+    let (b, e) = (
+        &balanced.imagery.as_ref().unwrap().lda,
+        &empirical.imagery.as_ref().unwrap().lda,
+    );
+    assert_eq!(
+        (b.prior, e.prior),
+        (ClassPrior::Balanced, ClassPrior::Empirical)
+    );
+    // The π terms change the fit on imbalanced trials (what they do to the recalls is
+    // `lda::tests::balanced_priors_give_both_classes_the_same_recall_…`).
+    assert_ne!(b.bias, e.bias);
+    // The prior is stored; a model written before it was stored has none and was fitted with
+    // the empirical priors.
+    let json = serde_json::to_string(&balanced).unwrap();
+    assert!(json.contains("\"prior\":\"balanced\""), "{json}");
+    let old = serde_json::to_string(&empirical)
+        .unwrap()
+        .replace("\"prior\":\"empirical\",", "");
+    assert!(!old.contains("\"prior\""));
+    let back: TrainedDecoder = serde_json::from_str(&old).unwrap();
+    assert_eq!(back.imagery.unwrap().lda.prior, ClassPrior::Empirical);
 }

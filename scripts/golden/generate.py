@@ -105,7 +105,10 @@ def lda():
     X, y = X[perm], y[perm]
     Xt = np.r_[rng.multivariate_normal(mu0, cov, 60), rng.multivariate_normal(mu1, cov, 40)] + 2.0
     cases = []
-    for name, kw in [("plain", dict(solver="lsqr")), ("ledoit_wolf", dict(solver="lsqr", shrinkage="auto"))]:
+    # The *_balanced cases: priors ½ each (softbci's `ClassPrior::Balanced`) on the 120/80 classes.
+    for name, kw in [("plain", dict(solver="lsqr")), ("ledoit_wolf", dict(solver="lsqr", shrinkage="auto")),
+                     ("plain_balanced", dict(solver="lsqr", priors=[0.5, 0.5])),
+                     ("ledoit_wolf_balanced", dict(solver="lsqr", shrinkage="auto", priors=[0.5, 0.5]))]:
         m = LinearDiscriminantAnalysis(**kw).fit(X, y)
         cases.append({"kind": name, "coef": m.coef_[0].tolist(), "intercept": float(m.intercept_[0]),
                       "predict": m.predict(Xt).tolist(), "proba": m.predict_proba(Xt)[:, 1].tolist()})

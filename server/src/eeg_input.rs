@@ -9,7 +9,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, bail};
-use softbci_core::decode::{Cue, CueLabel, DecoderConfig, TrainingRecording, train};
+use softbci_core::decode::{
+    ClassPrior, Cue, CueLabel, DecoderConfig, PipelineChoice, PipelineKind, TrainingRecording,
+    train,
+};
 use softbci_core::dsp::Derivation;
 use softbci_core::offline::runner::PretrainedDecoder;
 use softbci_core::sim::eeg_participant::{
@@ -253,6 +256,23 @@ pub struct EegSourceArgs {
     #[arg(long, value_name = "LIST")]
     #[serde(default)]
     pub eeg_play_runs: Option<String>,
+    /// Real-EEG participant: the decoder's pipeline (paper, shrinkage, riemann or auto), as
+    /// the console's training would use it.
+    #[arg(long, value_name = "NAME", default_value = "paper")]
+    #[serde(default = "default_pipeline")]
+    pub eeg_pipeline: String,
+    /// Real-EEG participant: the decoder's class priors (balanced or empirical).
+    #[arg(long, value_name = "balanced|empirical", default_value = "balanced")]
+    #[serde(default = "default_prior")]
+    pub eeg_prior: String,
+}
+
+fn default_pipeline() -> String {
+    "paper".into()
+}
+
+fn default_prior() -> String {
+    "balanced".into()
 }
 
 fn default_derivation() -> String {
@@ -271,6 +291,8 @@ impl Default for EegSourceArgs {
             eeg_classes: default_classes(),
             eeg_train_runs: None,
             eeg_play_runs: None,
+            eeg_pipeline: default_pipeline(),
+            eeg_prior: default_prior(),
         }
     }
 }
@@ -282,6 +304,10 @@ pub struct EegSourceSummary {
     pub dir: PathBuf,
     /// The derivations.
     pub derivations: Vec<String>,
+    /// The imagery classifier's pipeline (what `--eeg-pipeline` chose).
+    pub imagery_pipeline: Option<PipelineKind>,
+    /// Class priors of the decoder's LDAs.
+    pub prior: ClassPrior,
     /// Annotation → class mapping.
     pub classes: Vec<(String, CueLabel)>,
     /// Files the decoder was trained on.
@@ -340,7 +366,8 @@ fn stems(files: &[PathBuf]) -> Vec<String> {
 }
 
 impl EegSourceArgs {
-    /// The decoder settings: the console's ([`DecoderConfig::paper`]) with these derivations.
+    /// The decoder settings: the console's ([`DecoderConfig::paper`]) with these derivations,
+    /// pipeline and priors.
     ///
     /// # Errors
     /// A bad derivation list.
@@ -349,6 +376,20 @@ impl EegSourceArgs {
             Derivation::parse_list(&self.eeg_derivation).context("--eeg-derivation")?;
         let mut cfg = DecoderConfig::paper();
         cfg.derivations = derivations.iter().map(ToString::to_string).collect();
+        cfg.pipeline = PipelineChoice::parse(&self.eeg_pipeline).with_context(|| {
+            format!(
+                "--eeg-pipeline {:?}: expected {}",
+                self.eeg_pipeline,
+                PipelineChoice::NAMES
+            )
+        })?;
+        cfg.prior = ClassPrior::parse(&self.eeg_prior).with_context(|| {
+            format!(
+                "--eeg-prior {:?}: expected {}",
+                self.eeg_prior,
+                ClassPrior::NAMES
+            )
+        })?;
         cfg.validate().context("decoder settings")?;
         Ok(cfg)
     }
@@ -441,6 +482,8 @@ impl EegSourceArgs {
         let summary = EegSourceSummary {
             dir: dir.clone(),
             derivations: cfg.derivations.clone(),
+            imagery_pipeline: decoder.imagery.as_ref().map(|c| c.pipeline),
+            prior: cfg.prior,
             classes,
             train_files,
             play_files,

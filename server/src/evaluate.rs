@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde::Serialize;
 use softbci_core::decode::{
-    AcrossRunsReport, ClassifierReport, CueLabel, DecoderConfig, EpochConfig, IcaConfig, LdaKind,
-    OnlineReport, PipelineChoice, PipelineKind, PipelineReport, TrainingReport, across_runs,
-    pseudo_online, train,
+    AcrossRunsReport, ClassPrior, ClassifierReport, CueLabel, DecoderConfig, EpochConfig,
+    IcaConfig, LdaKind, OnlineReport, PipelineChoice, PipelineKind, PipelineReport, TrainingReport,
+    across_runs, pseudo_online, train,
 };
 use softbci_core::dsp::{Band, Derivation, FeatureKind, MainsEstimate, detect_mains};
 use softbci_hardware::edf::read_edf;
@@ -88,6 +88,10 @@ pub struct EvaluateArgs {
     /// LDA: `plain`, `shrinkage` (Ledoit–Wolf) or `openvibe`.
     #[arg(long, value_name = "KIND", default_value = "plain")]
     pub lda: String,
+    /// Class priors of every pipeline's LDA: `balanced` (½ each, the console's default) or
+    /// `empirical` (the calibration's class shares, as scikit-learn and OpenViBE).
+    #[arg(long, value_name = "balanced|empirical", default_value = "balanced")]
+    pub prior: String,
     /// ICA with the blink/ocular rule: `on` or `off`.
     #[arg(long, value_name = "on|off", default_value = "on")]
     pub ica: String,
@@ -307,6 +311,8 @@ pub fn config_from_args(args: &EvaluateArgs) -> anyhow::Result<DecoderConfig> {
         "openvibe" => LdaKind::OpenVibe,
         other => bail!("--lda {other:?}: expected plain, shrinkage or openvibe"),
     };
+    cfg.prior = ClassPrior::parse(&args.prior)
+        .with_context(|| format!("--prior {:?}: expected {}", args.prior, ClassPrior::NAMES))?;
     cfg.ica = IcaConfig {
         enabled: match args.ica.as_str() {
             "on" => true,
@@ -590,7 +596,11 @@ pub fn table(out: &EvaluationOutput) -> String {
         out.mean_accuracy,
         out.mean_balanced_accuracy
     );
-    s += &format!("headline (acc, bal.acc): --pipeline {}\n", out.pipeline);
+    s += &format!(
+        "headline (acc, bal.acc): --pipeline {}, class priors {}\n",
+        out.pipeline,
+        out.config.prior.name()
+    );
     let ar: Vec<(&SubjectResult, &AcrossRuns)> = out
         .subjects
         .iter()

@@ -5,7 +5,8 @@
 //!
 //! The decoding → control check is written for any two folders: `SOFTBCI_EEG_GOOD` and
 //! `SOFTBCI_EEG_CHANCE` point it at people outside the development set (default S007, the best
-//! development subject, and S011, the one at chance).
+//! development subject, and S009, the one whose decoder is furthest below chance with the default
+//! balanced class priors: CV 0.43 on R04 + R08).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -167,7 +168,7 @@ fn success(dir: &std::path::Path, seeds: &[u64]) -> (f64, f64) {
 fn a_person_whose_eeg_decodes_well_reaches_clearly_more_setpoints_than_one_near_chance() {
     let seeds: Vec<u64> = (0..6).collect();
     let (good, good_cv) = success(&subject("SOFTBCI_EEG_GOOD", "S007"), &seeds);
-    let (chance, chance_cv) = success(&subject("SOFTBCI_EEG_CHANCE", "S011"), &seeds);
+    let (chance, chance_cv) = success(&subject("SOFTBCI_EEG_CHANCE", "S009"), &seeds);
     assert!(
         good_cv > chance_cv + 0.15,
         "the pair is not a good and a near-chance decoder: CV {good_cv:.3} vs {chance_cv:.3}"

@@ -12,7 +12,7 @@
 //!
 //! **Invariant:** both are deterministic functions of their input.
 
-use super::lda::{FitError, LdaKind};
+use super::lda::{FitError, LdaSpec};
 use super::metrics::{BinaryMetrics, binary_metrics};
 use super::pipeline::{Fitted, PipelineKind};
 
@@ -123,7 +123,7 @@ fn fit_subset(
     take: &[bool],
     pipeline: PipelineKind,
     n_bands: usize,
-    kind: LdaKind,
+    kind: LdaSpec,
 ) -> Result<Fitted, FitError> {
     let rows: Vec<&[f64]> = set
         .rows
@@ -146,7 +146,11 @@ fn fit_subset(
 ///
 /// # Errors
 /// [`FitError`] when a training split cannot be fitted (e.g. it holds one class only).
-pub fn openvibe_cv(set: &WindowSet, k: usize, kind: LdaKind) -> Result<OpenVibeCv, FitError> {
+pub fn openvibe_cv(
+    set: &WindowSet,
+    k: usize,
+    kind: impl Into<LdaSpec>,
+) -> Result<OpenVibeCv, FitError> {
     openvibe_cv_pipeline(set, k, PipelineKind::Paper, 0, kind)
 }
 
@@ -159,8 +163,9 @@ pub fn openvibe_cv_pipeline(
     k: usize,
     pipeline: PipelineKind,
     n_bands: usize,
-    kind: LdaKind,
+    kind: impl Into<LdaSpec>,
 ) -> Result<OpenVibeCv, FitError> {
+    let kind = kind.into();
     let n = set.len();
     let k = k.clamp(1, n.max(1));
     let mut prob = vec![0.0; n];
@@ -206,7 +211,12 @@ pub fn openvibe_cv_pipeline(
 ///
 /// # Errors
 /// [`FitError`] when a training split cannot be fitted.
-pub fn trialwise_cv(set: &WindowSet, k: usize, kind: LdaKind) -> Result<TrialwiseCv, FitError> {
+pub fn trialwise_cv(
+    set: &WindowSet,
+    k: usize,
+    kind: impl Into<LdaSpec>,
+) -> Result<TrialwiseCv, FitError> {
+    let kind = kind.into();
     let trial_labels = set.trial_labels();
     let n_trials = trial_labels.len();
     let k = k.clamp(1, n_trials.max(1));
@@ -274,11 +284,11 @@ mod tests {
                 set.trial.push(t);
             }
         }
-        let cv = trialwise_cv(&set, 5, LdaKind::Plain).unwrap();
+        let cv = trialwise_cv(&set, 5, super::super::lda::LdaKind::Plain).unwrap();
         assert_eq!(cv.trial_metrics.n, 20);
         assert_eq!(cv.window_metrics.n, 60);
         assert_eq!(cv.trial_metrics.accuracy, 1.0);
-        let ov = openvibe_cv(&set, 10, LdaKind::Plain).unwrap();
+        let ov = openvibe_cv(&set, 10, super::super::lda::LdaKind::Plain).unwrap();
         assert_eq!(ov.fold_accuracy.len(), 10);
         assert_eq!(ov.mean_accuracy, 1.0);
         assert_eq!(ov.sd_accuracy, 0.0);

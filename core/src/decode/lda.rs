@@ -6,6 +6,12 @@
 //!   `'auto'`), `w = Σ⁻¹(μ₁ − μ₀)`, `b = −½(μ₁ᵀΣ⁻¹μ₁ − μ₀ᵀΣ⁻¹μ₀) + ln(π₁/π₀)`,
 //!   `P(positive) = 1/(1 + e^{−(w·x + b)})`. The golden test checks identical predictions and
 //!   probabilities within 1e-9 of scikit-learn.
+//! - The class priors π are the training set's class shares ([`ClassPrior::Empirical`],
+//!   scikit-learn's and OpenViBE's default) or ½ each ([`ClassPrior::Balanced`], scikit-learn's
+//!   `priors=[0.5, 0.5]`, used in the within-class covariance weights and the bias alike). Why
+//!   balanced is the console's default: a calibration with twice as many rest trials as imagery
+//!   trials otherwise bakes ln 2 of bias toward rest into every label, and on new runs that bias
+//!   moves the attractor the wrong way (docs/performance.md, accuracy section).
 //! - [`LdaKind::OpenVibe`] is OpenViBE's box (spec §a.4): the covariance of all vectors around
 //!   the global mean (1/N), a pseudo-inverse that inverts eigenvalues ≥ 1e-10 and leaves smaller
 //!   ones unchanged (the original's quirk), the same discriminant and a softmax probability.
@@ -26,6 +32,67 @@ pub enum LdaKind {
     LedoitWolf,
     /// OpenViBE's exact estimator (global covariance, thresholded pseudo-inverse).
     OpenVibe,
+}
+
+/// The class priors π₀, π₁ of the discriminant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum ClassPrior {
+    /// The training set's class shares (scikit-learn's and OpenViBE's default; models saved
+    /// before the prior was stored were fitted with it).
+    #[default]
+    Empirical,
+    /// ½ each, whatever the class counts.
+    Balanced,
+}
+
+impl ClassPrior {
+    /// Every name, for messages.
+    pub const NAMES: &'static str = "balanced or empirical";
+
+    /// Parses `balanced` or `empirical`.
+    pub fn parse(text: &str) -> Option<Self> {
+        match text.trim().to_lowercase().as_str() {
+            "balanced" => Some(Self::Balanced),
+            "empirical" => Some(Self::Empirical),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Empirical => "empirical",
+            Self::Balanced => "balanced",
+        }
+    }
+}
+
+/// How an LDA is fitted: the covariance estimate and the class priors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LdaSpec {
+    /// Covariance estimate.
+    pub kind: LdaKind,
+    /// Class priors.
+    pub prior: ClassPrior,
+}
+
+impl LdaSpec {
+    /// `kind` with `prior`.
+    pub fn new(kind: LdaKind, prior: ClassPrior) -> Self {
+        Self { kind, prior }
+    }
+}
+
+impl From<LdaKind> for LdaSpec {
+    /// `kind` with the empirical priors (scikit-learn's default).
+    fn from(kind: LdaKind) -> Self {
+        Self {
+            kind,
+            prior: ClassPrior::Empirical,
+        }
+    }
 }
 
 /// The two classes of a classifier.
@@ -100,6 +167,9 @@ pub enum FitError {
 pub struct Lda {
     /// Estimator used.
     pub kind: LdaKind,
+    /// Class priors used.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub prior: ClassPrior,
     /// Discriminant weights (positive minus negative class).
     pub weights: Vec<f64>,
     /// Discriminant offset.
@@ -229,7 +299,8 @@ fn solve(cov: &DMatrix<f64>, b: &DVector<f64>) -> Result<DVector<f64>, FitError>
 }
 
 impl Lda {
-    /// Fits an LDA on `rows` (feature vectors) with boolean labels (`true` = positive).
+    /// Fits an LDA on `rows` (feature vectors) with boolean labels (`true` = positive); `spec`
+    /// is an [`LdaKind`] (empirical priors) or an [`LdaSpec`].
     ///
     /// # Errors
     /// [`FitError`] for fewer than 2 samples in a class, mismatched shapes, non-finite values or
@@ -237,8 +308,9 @@ impl Lda {
     pub fn fit<R: AsRef<[f64]>>(
         rows: &[R],
         positive: &[bool],
-        kind: LdaKind,
+        spec: impl Into<LdaSpec>,
     ) -> Result<Self, FitError> {
+        let LdaSpec { kind, prior } = spec.into();
         if rows.len() != positive.len() {
             return Err(FitError::Shape(format!(
                 "{} rows but {} labels",
@@ -282,7 +354,10 @@ impl Lda {
             });
         }
         let n = rows.len() as f64;
-        let (pi0, pi1) = (neg.len() as f64 / n, pos.len() as f64 / n);
+        let (pi0, pi1) = match prior {
+            ClassPrior::Empirical => (neg.len() as f64 / n, pos.len() as f64 / n),
+            ClassPrior::Balanced => (0.5, 0.5),
+        };
         let (mu0, cov0) = empirical_cov(&neg, d);
         let (mu1, cov1) = empirical_cov(&pos, d);
         let (c0, c1) = (-0.5, -0.5);
@@ -316,6 +391,7 @@ impl Lda {
         }
         Ok(Self {
             kind,
+            prior,
             weights,
             bias,
         })
@@ -393,6 +469,77 @@ mod tests {
                 .count();
             assert_eq!(correct, rows.len(), "{kind:?}");
         }
+    }
+
+    #[test]
+    fn balanced_priors_remove_the_class_share_from_the_bias() {
+        // One positive in three: the empirical bias carries ln(π₁/π₀) = ln ½ that the balanced
+        // one does not; the plain covariance is weighted by π too, so compare with OpenVibe's
+        // (global covariance, no π weights) where only the ln term differs.
+        let (rows, y) = blobs(90, 1.0, 4);
+        let emp = Lda::fit(&rows, &y, LdaKind::OpenVibe).unwrap();
+        let bal = Lda::fit(
+            &rows,
+            &y,
+            LdaSpec::new(LdaKind::OpenVibe, ClassPrior::Balanced),
+        )
+        .unwrap();
+        assert_eq!(emp.weights, bal.weights);
+        let n_pos = y.iter().filter(|p| **p).count() as f64;
+        let share = (n_pos / (90.0 - n_pos)).ln();
+        assert!(
+            (emp.bias - bal.bias - share).abs() < 1e-12,
+            "{emp:?} {bal:?}"
+        );
+        assert_eq!(bal.prior, ClassPrior::Balanced);
+        // Balanced data: both priors are ½ and the fits are identical.
+        let even: Vec<bool> = (0..90).map(|i| i % 2 == 0).collect();
+        for kind in [LdaKind::Plain, LdaKind::LedoitWolf] {
+            let a = Lda::fit(&rows, &even, kind).unwrap();
+            let b = Lda::fit(&rows, &even, LdaSpec::new(kind, ClassPrior::Balanced)).unwrap();
+            assert_eq!((a.weights, a.bias), (b.weights, b.bias), "{kind:?}");
+        }
+    }
+
+    #[test]
+    fn balanced_priors_give_both_classes_the_same_recall_on_overlapping_imbalanced_data() {
+        // Two rest per imagery, classes overlapping (separation 1 sd on a symmetric pair of
+        // Gaussians): the empirical prior sends the boundary toward the minority class, so new
+        // imagery is recalled far less often than new rest; the balanced prior does not.
+        let (train, y) = blobs(3000, 1.0, 5);
+        let (test, yt) = blobs(30000, 1.0, 6);
+        let recalls = |lda: &Lda| {
+            let (mut tp, mut np, mut tn, mut nn) = (0usize, 0usize, 0usize, 0usize);
+            for (r, p) in test.iter().zip(&yt) {
+                let said = lda.predict(r).label.is_positive();
+                if *p {
+                    np += 1;
+                    tp += usize::from(said);
+                } else {
+                    nn += 1;
+                    tn += usize::from(!said);
+                }
+            }
+            (tp as f64 / np as f64, tn as f64 / nn as f64)
+        };
+        let (emp_pos, emp_neg) = recalls(&Lda::fit(&train, &y, LdaKind::Plain).unwrap());
+        let bal = Lda::fit(
+            &train,
+            &y,
+            LdaSpec::new(LdaKind::Plain, ClassPrior::Balanced),
+        );
+        let (bal_pos, bal_neg) = recalls(&bal.unwrap());
+        eprintln!(
+            "recall imagery / rest: empirical {emp_pos:.3} / {emp_neg:.3}, balanced {bal_pos:.3} / {bal_neg:.3}"
+        );
+        assert!(
+            emp_neg - emp_pos > 0.2,
+            "empirical: recall {emp_pos:.3} imagery vs {emp_neg:.3} rest"
+        );
+        assert!(
+            (bal_pos - bal_neg).abs() < 0.05,
+            "balanced: recall {bal_pos:.3} imagery vs {bal_neg:.3} rest"
+        );
     }
 
     #[test]

@@ -31,7 +31,7 @@ pub mod train;
 pub use crossval::{OpenVibeCv, TrialwiseCv};
 pub use erds::{ErdsConfig, ErdsSeries};
 pub use ica::{ArtifactFlag, ComponentReport, FastIca};
-pub use lda::{Class, ClassifierOutput, FitError, Lda, LdaKind};
+pub use lda::{Class, ClassPrior, ClassifierOutput, FitError, Lda, LdaKind, LdaSpec};
 pub use metrics::{BinaryMetrics, ChanceLevel};
 pub use model::{
     ClassifierModel, IcaModel, MODEL_FORMAT, MODEL_VERSION, ModelError, TrainedDecoder,

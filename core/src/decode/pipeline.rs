@@ -24,7 +24,7 @@
 //! `StratifiedKFold(k, shuffle=False)`).
 
 use super::crossval::{TrialwiseCv, WindowSet, stratified_folds, trial_mean_probability};
-use super::lda::{FitError, Lda, LdaKind};
+use super::lda::{FitError, Lda, LdaSpec};
 use super::metrics::{BinaryMetrics, binary_metrics};
 use super::riemann::TangentSpace;
 use crate::dsp::Band;
@@ -159,8 +159,9 @@ impl Fitted {
         n_bands: usize,
         rows: &[R],
         positive: &[bool],
-        lda: LdaKind,
+        lda: impl Into<LdaSpec>,
     ) -> Result<Self, FitError> {
+        let lda = lda.into();
         match pipeline {
             PipelineKind::Paper | PipelineKind::Shrinkage => {
                 Ok(Self::Linear(Lda::fit(rows, positive, lda)?))
@@ -213,8 +214,8 @@ pub struct Candidate<'a> {
     /// Whether this is the artifact rule's proposed removal (decided by CV) rather than the
     /// pipeline's baseline.
     pub proposed_removal: bool,
-    /// LDA estimator.
-    pub lda: LdaKind,
+    /// LDA estimator and priors.
+    pub lda: LdaSpec,
     /// Bands of the front end.
     pub n_bands: usize,
     /// Feature windows (every candidate has the same trials, windows and labels).
@@ -502,7 +503,7 @@ mod tests {
             pipeline: p,
             removed: if proposed { vec![1] } else { vec![] },
             proposed_removal: proposed,
-            lda: LdaKind::LedoitWolf,
+            lda: crate::decode::LdaKind::LedoitWolf.into(),
             n_bands: 1,
             set: s,
         }

@@ -99,6 +99,9 @@ pub struct DecoderConfig {
     pub ica: IcaConfig,
     /// LDA estimator of the paper pipeline.
     pub lda: LdaKind,
+    /// Class priors of every pipeline's LDA (default balanced; `empirical` = scikit-learn's and
+    /// OpenViBE's class shares).
+    pub prior: ClassPrior,
     /// Pipeline, or the automatic per-participant choice (see [`crate::decode::pipeline`]).
     pub pipeline: PipelineChoice,
     /// Filter bank of the shrinkage pipeline.
@@ -120,6 +123,7 @@ impl Default for DecoderConfig {
             front_end: FrontEndConfig::default(),
             ica: IcaConfig::default(),
             lda: LdaKind::default(),
+            prior: ClassPrior::Balanced,
             pipeline: PipelineChoice::default(),
             wide_bands: pipeline::bands(&pipeline::DEFAULT_WIDE_BANDS),
             riemann_bands: pipeline::bands(&pipeline::DEFAULT_RIEMANN_BANDS),

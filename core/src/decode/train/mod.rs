@@ -34,7 +34,7 @@ use super::erds::{ErdsConfig, ErdsSeries, erds, span_samples};
 use super::ica::{
     ArtifactFlag, ComponentReport, FastIca, FastIcaOptions, IcaError, component_reports,
 };
-use super::lda::{FitError, LdaKind};
+use super::lda::{ClassPrior, FitError, LdaKind, LdaSpec};
 use super::model::{ClassifierModel, IcaModel, TrainedDecoder};
 use super::pipeline::{
     self, Candidate, CandidateReport, Fitted, PipelineChoice, PipelineKind, PipelineReport,

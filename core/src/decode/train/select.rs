@@ -6,30 +6,32 @@ use super::*;
 pub(super) struct Variant {
     pub(super) pipeline: PipelineKind,
     pub(super) front_end: FrontEndConfig,
-    pub(super) lda: LdaKind,
+    pub(super) lda: LdaSpec,
     pub(super) removed: Vec<usize>,
     /// The artifact rule's proposed removal (kept only if CV agrees).
     pub(super) proposed: bool,
 }
 
-/// The front end and LDA of `pipeline` under `config`.
+/// The front end and LDA of `pipeline` under `config` (every pipeline uses the configured
+/// class priors).
 pub fn pipeline_front_end(
     pipeline: PipelineKind,
     config: &DecoderConfig,
-) -> (FrontEndConfig, LdaKind) {
+) -> (FrontEndConfig, LdaSpec) {
     let mut fe = config.front_end.clone();
-    match pipeline {
-        PipelineKind::Paper => (fe, config.lda),
+    let kind = match pipeline {
+        PipelineKind::Paper => config.lda,
         PipelineKind::Shrinkage => {
             fe.bands = config.wide_bands.clone();
-            (fe, LdaKind::LedoitWolf)
+            LdaKind::LedoitWolf
         }
         PipelineKind::Riemann => {
             fe.bands = config.riemann_bands.clone();
             fe.feature = FeatureKind::Covariance;
-            (fe, LdaKind::LedoitWolf)
+            LdaKind::LedoitWolf
         }
-    }
+    };
+    (fe, LdaSpec::new(kind, config.prior))
 }
 
 /// Pipelines × ICA variants for `config`: each pipeline's baseline (the operator's components,
