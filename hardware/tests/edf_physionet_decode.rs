@@ -10,7 +10,7 @@
 use std::path::PathBuf;
 
 use softbci_core::decode::{
-    Cue, CueLabel, DecoderConfig, EpochConfig, PipelineChoice, TrainingRecording, train,
+    ClassPrior, Cue, CueLabel, DecoderConfig, EpochConfig, PipelineChoice, TrainingRecording, train,
 };
 use softbci_core::dsp::Derivation;
 use softbci_hardware::edf::read_edf;
@@ -65,8 +65,10 @@ fn s001_right_fist_imagery_vs_rest_reaches_the_target() {
             start_secs: 0.5,
             end_secs: 2.5,
         },
-        // The paper pipeline: the one the Python recipe reproduces.
+        // The paper pipeline with the recipe's (scikit-learn's default) empirical class priors:
+        // the one the Python recipe reproduces.
         pipeline: PipelineChoice::Paper,
+        prior: ClassPrior::Empirical,
         ..DecoderConfig::paper()
     };
     let recs: Vec<TrainingRecording> = ["R04", "R08", "R12"]
@@ -103,6 +105,50 @@ fn s001_right_fist_imagery_vs_rest_reaches_the_target() {
         erd.series.task_percent
     );
     assert!(model.imagery.is_some() && model.jaw.is_none());
+}
+
+#[test]
+fn s001_with_the_default_balanced_priors_recalls_imagery_more_often_and_stays_above_the_target() {
+    // 45 rest / 22 imagery trials: the empirical priors lean the decoder to rest.
+    let window = EpochConfig {
+        start_secs: 0.5,
+        end_secs: 2.5,
+    };
+    let metrics = |prior: ClassPrior| {
+        let cfg = DecoderConfig {
+            epoch: window,
+            pipeline: PipelineChoice::Paper,
+            prior,
+            ..DecoderConfig::paper()
+        };
+        let recs: Vec<TrainingRecording> = ["R04", "R08", "R12"]
+            .iter()
+            .map(|r| recording(r, &cfg))
+            .collect();
+        let (_, report) = train(&recs, &cfg).unwrap();
+        report.imagery.unwrap().trialwise_cv.trial_metrics
+    };
+    assert_eq!(DecoderConfig::paper().prior, ClassPrior::Balanced);
+    let (bal, emp) = (
+        metrics(ClassPrior::Balanced),
+        metrics(ClassPrior::Empirical),
+    );
+    let recall = |m: &softbci_core::decode::BinaryMetrics| {
+        m.confusion[1][1] as f64 / (m.confusion[1][0] + m.confusion[1][1]) as f64
+    };
+    assert!(
+        recall(&bal) > recall(&emp),
+        "imagery recall {:.3} balanced vs {:.3} empirical ({:?} vs {:?})",
+        recall(&bal),
+        recall(&emp),
+        bal.confusion,
+        emp.confusion
+    );
+    assert!(
+        bal.balanced_accuracy >= 0.70,
+        "balanced accuracy {:.3} < 0.70",
+        bal.balanced_accuracy
+    );
 }
 
 #[test]
