@@ -13,19 +13,10 @@ use softbci_core::decode::{Lda, LdaKind};
 use softbci_core::dsp::Frame;
 use softbci_core::nalgebra::Matrix3;
 
-fn golden(name: &str) -> Value {
-    let path = format!("{}/tests/data/golden/{name}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap()
-}
+#[path = "support/golden.rs"]
+mod golden;
 
-fn vec_f64(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
+use golden::{golden, vec_f64};
 
 fn rows(v: &Value) -> Vec<Vec<f64>> {
     v.as_array().unwrap().iter().map(vec_f64).collect()

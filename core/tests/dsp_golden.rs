@@ -2,22 +2,12 @@
 //! `scripts/golden/generate.py` (scipy 1.17.1). Tolerance: 1e-10 relative to the largest entry.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use serde_json::Value;
 use softbci_core::dsp::{BandKind, SosFilter, StreamingResampler, butter, iirnotch, resample_poly};
 
-fn golden(name: &str) -> Value {
-    let path = format!("{}/tests/data/golden/{name}", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    serde_json::from_str(&text).unwrap()
-}
+#[path = "support/golden.rs"]
+mod golden;
 
-fn vec_f64(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
+use golden::{golden, vec_f64};
 
 /// Largest error relative to the largest reference magnitude.
 fn rel_err(got: &[f64], want: &[f64]) -> f64 {

@@ -11,8 +11,8 @@
 mod engine_feed;
 
 use engine_feed::{DT, Feed, calibrate, load};
-use softbci_core::engine::{Command, Engine, EngineConfig, Event, Protocol};
-use softbci_core::offline::world::{ParticipantLevel, SimWorld, WorldConfig};
+use softbci_core::engine::{Command, Event, Protocol};
+use softbci_core::offline::world::ParticipantLevel;
 
 #[path = "support/counting.rs"]
 mod counting;
@@ -85,13 +85,7 @@ fn main() {
         "no actuation"
     );
 
-    let mut engine = Engine::new(EngineConfig::default()).expect("default engine");
-    let mut world = SimWorld::new(WorldConfig {
-        level: ParticipantLevel::Signal,
-        seed: 1,
-        ..WorldConfig::default()
-    })
-    .expect("default world");
+    let (mut engine, mut world) = engine_feed::fresh(ParticipantLevel::Signal, 1);
     let mut out = Vec::with_capacity(64);
     load(&mut engine, &model, &mut out);
     engine

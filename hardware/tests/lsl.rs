@@ -17,89 +17,13 @@ use softbci_hardware::lsl::{
     RobotStateSample, lsl_clock,
 };
 
-/// Set (to the namespace name) in the re-executed child.
-const NETNS_ENV: &str = "SOFTBCI_LSL_NETNS";
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("cannot run `ip`: {e}"))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "`ip {}` failed: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-struct Netns(String);
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        let _ = ip(&["netns", "delete", &self.0]);
-    }
-}
+mod support;
 
 /// Runs `body` inside a private network namespace with only loopback (see the module docs).
 fn in_private_netns(test_name: &str, body: impl FnOnce()) {
-    if std::env::var_os(NETNS_ENV).is_some() {
-        let mut interfaces: Vec<String> = std::fs::read_dir("/sys/class/net")
-            .expect("/sys/class/net")
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        interfaces.sort();
-        assert_eq!(
-            interfaces,
-            ["lo"],
-            "refusing to run LSL outside a loopback-only namespace"
-        );
+    if support::netns::in_private_netns(test_name) {
         body();
-        return;
     }
-    static COUNTER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-    let name = format!(
-        "sbci-lsl-{}-{}",
-        std::process::id(),
-        COUNTER.fetch_add(1, std::sync::atomic::Ordering::SeqCst)
-    );
-    let setup = ip(&["netns", "add", &name]);
-    if let Err(e) = setup {
-        panic!(
-            "LSL tests must run in a private network namespace (LSL discovery multicasts), and \
-             creating one failed: {e}. Run the tests as root with iproute2 installed."
-        );
-    }
-    let ns = Netns(name);
-    ip(&["netns", "exec", &ns.0, "ip", "link", "set", "lo", "up"]).unwrap();
-    ip(&[
-        "netns",
-        "exec",
-        &ns.0,
-        "ip",
-        "route",
-        "add",
-        "224.0.0.0/4",
-        "dev",
-        "lo",
-    ])
-    .unwrap();
-    let exe = std::env::current_exe().unwrap();
-    let status = Command::new("ip")
-        .args(["netns", "exec", &ns.0])
-        .arg(&exe)
-        .args(["--exact", test_name, "--nocapture", "--test-threads=1"])
-        .env(NETNS_ENV, &ns.0)
-        .status()
-        .expect("run the test inside the namespace");
-    drop(ns);
-    assert!(
-        status.success(),
-        "{test_name} failed inside its network namespace ({status})"
-    );
 }
 
 fn python() -> String {

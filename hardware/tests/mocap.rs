@@ -74,6 +74,20 @@ impl Motive {
     }
 }
 
+/// A receiver in listen mode on loopback, and its events.
+fn listening() -> (Receiver<MocapEvent>, NatNetReceiver) {
+    let (tx, rx) = sync_channel(1024);
+    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
+    (rx, rx_thread)
+}
+
+/// Whether `events` has a hold for `reason`.
+fn holds_for(events: &[MocapEvent], reason: HoldReason) -> bool {
+    events
+        .iter()
+        .any(|e| matches!(e, MocapEvent::Hold { reason: r, .. } if *r == reason))
+}
+
 fn drain(rx: &Receiver<MocapEvent>, settle: Duration) -> Vec<MocapEvent> {
     let mut out = Vec::new();
     let deadline = Instant::now() + settle;
@@ -111,8 +125,7 @@ fn expected_velocity() -> [f64; 3] {
 
 #[test]
 fn poses_are_mapped_to_the_base_frame_with_a_savgol_velocity() {
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
+    let (rx, rx_thread) = listening();
     let mut motive = Motive::new(rx_thread.local_addr());
     motive.send(40, |t| bodies(t).to_vec());
     let events = drain(&rx, Duration::from_millis(150));
@@ -164,8 +177,7 @@ fn poses_are_mapped_to_the_base_frame_with_a_savgol_velocity() {
 
 #[test]
 fn a_dropout_holds_with_a_reason_and_resets_the_velocity_window() {
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
+    let (rx, rx_thread) = listening();
     let mut motive = Motive::new(rx_thread.local_addr());
     motive.send(25, |t| bodies(t).to_vec());
     let events = drain(&rx, Duration::from_millis(250));
@@ -191,13 +203,7 @@ fn a_dropout_holds_with_a_reason_and_resets_the_velocity_window() {
     motive.send(150, |t| vec![bodies(t)[0], PlannedBody::dropout(4)]);
     let events = drain(&rx, Duration::from_millis(50));
     assert!(
-        events.iter().any(|e| matches!(
-            e,
-            MocapEvent::Hold {
-                reason: HoldReason::PlatformNotTracked,
-                ..
-            }
-        )),
+        holds_for(&events, HoldReason::PlatformNotTracked),
         "{events:?}"
     );
     assert!(samples(&events).is_empty());
@@ -206,22 +212,12 @@ fn a_dropout_holds_with_a_reason_and_resets_the_velocity_window() {
 
 #[test]
 fn a_missing_base_body_is_reported_and_garbage_datagrams_are_harmless() {
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
+    let (rx, rx_thread) = listening();
     let to = rx_thread.local_addr();
     let mut motive = Motive::new(to);
     motive.send(150, |t| vec![bodies(t)[1]]);
     let events = drain(&rx, Duration::from_millis(50));
-    assert!(
-        events.iter().any(|e| matches!(
-            e,
-            MocapEvent::Hold {
-                reason: HoldReason::BaseMissing,
-                ..
-            }
-        )),
-        "{events:?}"
-    );
+    assert!(holds_for(&events, HoldReason::BaseMissing), "{events:?}");
     // Garbage: truncated frames, random bytes, a wrong message id.
     let good = SyntheticServer::new(Version::V4_1, CLOCK_HZ)
         .datagram(1, 1.0, &bodies(1.0))

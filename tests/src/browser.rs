@@ -19,6 +19,8 @@ use std::time::{Duration, Instant};
 use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{Value, json};
 
+pub use crate::http::rest;
+
 /// The chromium flags every session uses (headless, no background traffic, no first-run UI).
 pub const CHROMIUM_FLAGS: [&str; 8] = [
     "--headless",
@@ -461,110 +463,5 @@ fn delete_session(addr: SocketAddr, id: &str) {
 
 /// One JSON call to chromedriver (commands fantoccini does not wrap).
 async fn driver_call(addr: SocketAddr, method: &str, path: &str, body: &Value) -> (u16, Value) {
-    http_json(addr, method, path, &[], Some(body.clone())).await
-}
-
-/// One REST call to the console at `addr` with the operator token ([`crate::TOKEN`]) over a
-/// plain socket: returns the status and the JSON body (`Null` when empty or not JSON).
-///
-/// # Panics
-/// If the console does not answer within 10 s.
-pub async fn rest(addr: SocketAddr, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
-    let auth = format!("Bearer {}", crate::TOKEN);
-    http_json(addr, method, path, &[("Authorization", &auth)], body).await
-}
-
-/// One HTTP/1.1 exchange with a JSON body over a plain socket.
-async fn http_json(
-    addr: SocketAddr,
-    method: &str,
-    path: &str,
-    headers: &[(&str, &str)],
-    body: Option<Value>,
-) -> (u16, Value) {
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let body = body.map(|b| b.to_string()).unwrap_or_default();
-    let extra: String = headers
-        .iter()
-        .map(|(k, v)| format!("{k}: {v}\r\n"))
-        .collect();
-    let req = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\
-         {extra}Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
-        body.len()
-    );
-    let exchange = async {
-        let mut s = tokio::net::TcpStream::connect(addr)
-            .await
-            .expect("connect to the console");
-        s.write_all(req.as_bytes()).await.expect("send the request");
-        // Until the body is complete: chromedriver keeps the connection open.
-        let mut raw = Vec::new();
-        let mut buf = [0u8; 16 * 1024];
-        while !response_complete(&raw) {
-            let n = s.read(&mut buf).await.expect("read the response");
-            if n == 0 {
-                break;
-            }
-            raw.extend_from_slice(&buf[..n]);
-        }
-        raw
-    };
-    let raw = tokio::time::timeout(Duration::from_secs(10), exchange)
-        .await
-        .unwrap_or_else(|_| panic!("{method} {path}: no answer within 10 s"));
-    let split = raw
-        .windows(4)
-        .position(|w| w == b"\r\n\r\n")
-        .unwrap_or(raw.len());
-    let head = String::from_utf8_lossy(&raw[..split]).to_ascii_lowercase();
-    let payload = raw.get(split + 4..).unwrap_or_default();
-    let status = head
-        .split_whitespace()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
-    let payload = if head.contains("transfer-encoding: chunked") {
-        dechunk(payload)
-    } else {
-        payload.to_vec()
-    };
-    (
-        status,
-        serde_json::from_slice(&payload).unwrap_or(Value::Null),
-    )
-}
-
-/// Whether `raw` holds a whole HTTP/1.1 response (by Content-Length or the last chunk).
-fn response_complete(raw: &[u8]) -> bool {
-    let Some(split) = raw.windows(4).position(|w| w == b"\r\n\r\n") else {
-        return false;
-    };
-    let head = String::from_utf8_lossy(&raw[..split]).to_ascii_lowercase();
-    let body = &raw[split + 4..];
-    if head.contains("transfer-encoding: chunked") {
-        return body.ends_with(b"0\r\n\r\n");
-    }
-    head.lines()
-        .find_map(|l| l.strip_prefix("content-length:"))
-        .and_then(|n| n.trim().parse::<usize>().ok())
-        .is_some_and(|n| body.len() >= n)
-}
-
-/// Decodes an HTTP/1.1 chunked body (`<hex size>\r\n<data>\r\n` … `0\r\n\r\n`).
-fn dechunk(mut rest: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    while let Some(eol) = rest.windows(2).position(|w| w == b"\r\n") {
-        let size = String::from_utf8_lossy(&rest[..eol]);
-        let Ok(n) = usize::from_str_radix(size.split(';').next().unwrap_or("").trim(), 16) else {
-            break;
-        };
-        let data = &rest[eol + 2..];
-        if n == 0 || data.len() < n {
-            break;
-        }
-        out.extend_from_slice(&data[..n]);
-        rest = data[n..].strip_prefix(b"\r\n").unwrap_or(&data[n..]);
-    }
-    out
+    crate::http::http_json(addr, method, path, &[], Some(body.clone())).await
 }

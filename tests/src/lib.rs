@@ -2,6 +2,8 @@
 //! port with the simulated robot, find the shared reference data, drive a real browser.
 
 pub mod browser;
+pub mod http;
+pub mod netns;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;

@@ -565,6 +565,12 @@ async fn message(b: &Browser, id: &str, prefix: &str) -> String {
     v.as_str().unwrap().to_owned()
 }
 
+/// The console's stiffness matrix is `expected`.
+async fn assert_kp(rig: &Console, expected: Value) {
+    let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
+    assert_eq!(imp["kp_n_per_m"], expected, "{imp}");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
     let rig =
@@ -588,34 +594,19 @@ async fn the_dashboard_shows_refusals_next_to_the_control_that_caused_them() {
     b.fill("imp-kp", "-5").await;
     let m = clicked(&b, "impedance-apply", "impedance-msg", "422 Invalid: ").await;
     assert!(m.starts_with("msg error|"), "{m}");
-    let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
-    assert_eq!(
-        imp["kp_n_per_m"],
-        json!([[300.0, 0.0], [0.0, 300.0]]),
-        "{imp}"
-    );
+    assert_kp(&rig, json!([[300.0, 0.0], [0.0, 300.0]])).await;
     // 422: a stiffness matrix that is not positive definite (eigenvalues −100 and 700).
     b.eval("document.querySelector('input[name=imp-mode][value=matrix]').click(); return true;")
         .await;
     b.fill("imp-kp01", "400").await;
     b.fill("imp-kp10", "400").await;
     clicked(&b, "impedance-apply", "impedance-msg", "422 Invalid: ").await;
-    let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
-    assert_eq!(
-        imp["kp_n_per_m"],
-        json!([[300.0, 0.0], [0.0, 300.0]]),
-        "{imp}"
-    );
+    assert_kp(&rig, json!([[300.0, 0.0], [0.0, 300.0]])).await;
     // A valid one is applied and said so.
     b.fill("imp-kp01", "20").await;
     b.fill("imp-kp10", "20").await;
     clicked(&b, "impedance-apply", "impedance-msg", "impedance applied").await;
-    let (_, imp) = rest(rig.addr, "GET", "/api/impedance", None).await;
-    assert_eq!(
-        imp["kp_n_per_m"],
-        json!([[300.0, 20.0], [20.0, 300.0]]),
-        "{imp}"
-    );
+    assert_kp(&rig, json!([[300.0, 20.0], [20.0, 300.0]])).await;
 
     // 422 from the planner: a 50 mm step is out of range.
     b.fill("pl-step", "50").await;

@@ -1,14 +1,11 @@
 //! The console binds a loopback port and serves its pages and API over a real socket.
 
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use softbci_e2e::http::raw_request;
 
+/// The whole response (status line, headers, body) to `GET path`.
 async fn get(addr: std::net::SocketAddr, path: &str) -> String {
-    let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
     let req = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
-    stream.write_all(req.as_bytes()).await.unwrap();
-    let mut response = String::new();
-    stream.read_to_string(&mut response).await.unwrap();
-    response
+    raw_request(addr, req.as_bytes()).await.raw
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -16,6 +16,16 @@ async fn still_console() -> Console {
     Console::start("[sources]\nparticipant = \"none\"\n").await
 }
 
+/// [`still_console`] once its simulated robot is up.
+async fn still_console_with_robot() -> Console {
+    let rig = still_console().await;
+    rig.wait_for(std::time::Duration::from_secs(10), "the robot", |f| {
+        f.robot.is_some()
+    })
+    .await;
+    rig
+}
+
 /// The fields a command could change.
 fn observable(s: &serde_json::Value) -> serde_json::Value {
     serde_json::json!({
@@ -63,11 +73,7 @@ async fn openapi(rig: &Console) -> serde_json::Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_operator_endpoint_rejects_a_wrong_token_and_none_refuses_the_right_one() {
-    let rig = still_console().await;
-    rig.wait_for(std::time::Duration::from_secs(10), "the robot", |f| {
-        f.robot.is_some()
-    })
-    .await;
+    let rig = still_console_with_robot().await;
     let doc = openapi(&rig).await;
     let before = observable(&state_json(rig.addr).await);
     // `Authorization` header values that must not pass (None: no header).
@@ -188,11 +194,7 @@ async fn every_operator_endpoint_rejects_a_wrong_token_and_none_refuses_the_righ
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pages_and_get_endpoints_are_open_and_change_nothing() {
-    let rig = still_console().await;
-    rig.wait_for(std::time::Duration::from_secs(10), "the robot", |f| {
-        f.robot.is_some()
-    })
-    .await;
+    let rig = still_console_with_robot().await;
     let doc = openapi(&rig).await;
     let before = observable(&state_json(rig.addr).await);
     for page in ["/", "/projection", "/dashboard", "/cue"] {
@@ -287,11 +289,7 @@ async fn the_static_file_server_never_leaves_the_web_folder() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn messages_sent_on_the_websocket_change_nothing() {
-    let rig = still_console().await;
-    rig.wait_for(std::time::Duration::from_secs(10), "the robot", |f| {
-        f.robot.is_some()
-    })
-    .await;
+    let rig = still_console_with_robot().await;
     let before = observable(&state_json(rig.addr).await);
     let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{}/ws", rig.addr))
         .await
@@ -343,11 +341,7 @@ async fn messages_sent_on_the_websocket_change_nothing() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn foreign_origins_and_hosts_are_refused_the_websocket_included() {
-    let rig = still_console().await;
-    rig.wait_for(std::time::Duration::from_secs(10), "the robot", |f| {
-        f.robot.is_some()
-    })
-    .await;
+    let rig = still_console_with_robot().await;
     let before = observable(&state_json(rig.addr).await);
     let addr = rig.addr;
     // A page on another site opening the WebSocket: refused before the upgrade.

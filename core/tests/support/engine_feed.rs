@@ -30,16 +30,22 @@ pub fn load(engine: &mut Engine, model: &TrainedDecoder, out: &mut Vec<Output>) 
         .expect("decoder loads");
 }
 
-/// The decoder of the signal-level runs, trained on a simulated calibration and the EEG it
-/// produced (`imagery_trials` / `jaw_trials` per class).
-pub fn calibrate(imagery_trials: usize, jaw_trials: usize) -> (TrainedDecoder, Vec<Frame>) {
-    let mut engine = Engine::new(EngineConfig::default()).expect("default engine");
-    let mut world = SimWorld::new(WorldConfig {
-        level: ParticipantLevel::Signal,
-        seed: 1_000_004,
+/// A default Engine and a default world with `level` and `seed`.
+pub fn fresh(level: ParticipantLevel, seed: u64) -> (Engine, SimWorld) {
+    let engine = Engine::new(EngineConfig::default()).expect("default engine");
+    let world = SimWorld::new(WorldConfig {
+        level,
+        seed,
         ..WorldConfig::default()
     })
     .expect("default world");
+    (engine, world)
+}
+
+/// The decoder of the signal-level runs, trained on a simulated calibration and the EEG it
+/// produced (`imagery_trials` / `jaw_trials` per class).
+pub fn calibrate(imagery_trials: usize, jaw_trials: usize) -> (TrainedDecoder, Vec<Frame>) {
+    let (mut engine, mut world) = fresh(ParticipantLevel::Signal, 1_000_004);
     let mut recordings = Vec::new();
     let mut t = 0.0;
     for (kind, trials, seed) in [
@@ -70,12 +76,7 @@ pub fn calibrate(imagery_trials: usize, jaw_trials: usize) -> (TrainedDecoder, V
 
 /// An Engine running free control with a measured configuration and one tick behind it.
 pub fn running_engine(model: Option<&TrainedDecoder>) -> (Engine, [f64; 3]) {
-    let mut engine = Engine::new(EngineConfig::default()).expect("default engine");
-    let mut world = SimWorld::new(WorldConfig {
-        level: ParticipantLevel::None,
-        ..WorldConfig::default()
-    })
-    .expect("default world");
+    let (mut engine, mut world) = fresh(ParticipantLevel::None, WorldConfig::default().seed);
     let mut out = Vec::new();
     if let Some(m) = model {
         load(&mut engine, m, &mut out);
