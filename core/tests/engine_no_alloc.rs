@@ -10,8 +10,7 @@
 #[path = "support/engine_feed.rs"]
 mod engine_feed;
 
-use engine_feed::{DT, Feed, calibrate, load};
-use softbci_core::engine::{Command, Event, Protocol};
+use engine_feed::{DT, Feed, calibrate, fresh, start_free_control};
 use softbci_core::offline::world::ParticipantLevel;
 
 #[path = "support/counting.rs"]
@@ -85,16 +84,9 @@ fn main() {
         "no actuation"
     );
 
-    let (mut engine, mut world) = engine_feed::fresh(ParticipantLevel::Signal, 1);
+    let (mut engine, mut world) = fresh(ParticipantLevel::Signal, 1);
     let mut out = Vec::with_capacity(64);
-    load(&mut engine, &model, &mut out);
-    engine
-        .handle(
-            0.0,
-            Event::Command(Command::Start(Protocol::FreeControl)),
-            &mut out,
-        )
-        .expect("free control starts");
+    start_free_control(&mut engine, Some(&model), &mut out);
     let mut k = 0u64;
     results.push((
         "world step, free control, signal level",

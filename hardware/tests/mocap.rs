@@ -245,6 +245,21 @@ fn a_missing_base_body_is_reported_and_garbage_datagrams_are_harmless() {
     rx_thread.stop();
 }
 
+/// What the fake Motive answers a connect request with (unicast, NatNet 4.1).
+fn motive_info() -> ServerInfo {
+    ServerInfo {
+        application_name: "Motive".into(),
+        server_version: Version::new(3, 1, 0, 0),
+        protocol_version: Version::V4_1,
+        high_res_clock_frequency: CLOCK_HZ,
+        connection: ConnectionInfo {
+            data_port: 1511,
+            multicast: false,
+            multicast_group: [239, 255, 42, 99],
+        },
+    }
+}
+
 #[test]
 fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
     let motive_cmd = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -258,17 +273,7 @@ fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
             let mut buf = [0u8; 2048];
             let (n, client) = motive_cmd.recv_from(&mut buf).unwrap();
             assert!(n >= 4 && u16::from_le_bytes([buf[0], buf[1]]) == natnet::NAT_CONNECT);
-            let info = ServerInfo {
-                application_name: "Motive".into(),
-                server_version: Version::new(3, 1, 0, 0),
-                protocol_version: Version::V4_1,
-                high_res_clock_frequency: CLOCK_HZ,
-                connection: ConnectionInfo {
-                    data_port: 1511,
-                    multicast: false,
-                    multicast_group: [239, 255, 42, 99],
-                },
-            };
+            let info = motive_info();
             motive_cmd
                 .send_to(&info.to_datagram().unwrap(), client)
                 .unwrap();
@@ -328,17 +333,7 @@ fn unicast_reconnects_after_motive_restarts() {
     let fake = std::thread::Builder::new()
         .name("fake-motive".into())
         .spawn(move || {
-            let info = ServerInfo {
-                application_name: "Motive".into(),
-                server_version: Version::new(3, 1, 0, 0),
-                protocol_version: Version::V4_1,
-                high_res_clock_frequency: CLOCK_HZ,
-                connection: ConnectionInfo {
-                    data_port: 1511,
-                    multicast: false,
-                    multicast_group: [239, 255, 42, 99],
-                },
-            };
+            let info = motive_info();
             let server = SyntheticServer::new(Version::V4_1, CLOCK_HZ);
             motive_cmd
                 .set_read_timeout(Some(Duration::from_secs(5)))

@@ -74,20 +74,29 @@ pub fn calibrate(imagery_trials: usize, jaw_trials: usize) -> (TrainedDecoder, V
     (model, eeg)
 }
 
-/// An Engine running free control with a measured configuration and one tick behind it.
-pub fn running_engine(model: Option<&TrainedDecoder>) -> (Engine, [f64; 3]) {
-    let (mut engine, mut world) = fresh(ParticipantLevel::None, WorldConfig::default().seed);
-    let mut out = Vec::new();
+/// Loads `model` (if any) and starts free control at t = 0.
+pub fn start_free_control(
+    engine: &mut Engine,
+    model: Option<&TrainedDecoder>,
+    out: &mut Vec<Output>,
+) {
     if let Some(m) = model {
-        load(&mut engine, m, &mut out);
+        load(engine, m, out);
     }
     engine
         .handle(
             0.0,
             Event::Command(Command::Start(Protocol::FreeControl)),
-            &mut out,
+            out,
         )
         .expect("free control starts");
+}
+
+/// An Engine running free control with a measured configuration and one tick behind it.
+pub fn running_engine(model: Option<&TrainedDecoder>) -> (Engine, [f64; 3]) {
+    let (mut engine, mut world) = fresh(ParticipantLevel::None, WorldConfig::default().seed);
+    let mut out = Vec::new();
+    start_free_control(&mut engine, model, &mut out);
     world
         .step(&mut engine, DT, &mut out, None)
         .expect("one step");
