@@ -154,13 +154,29 @@ async fn settled(b: &Browser, after_t: f64) -> Value {
     .await;
     // Two snapshots later the Engine has applied every answered key.
     let t0 = f(&b.eval(ATTRACTOR).await["t"]).max(after_t);
+    newer_frame(b, t0).await;
+    b.eval(ATTRACTOR).await
+}
+
+/// Waits for a frame drawn more than 0.05 s after `t0`.
+async fn newer_frame(b: &Browser, t0: f64) {
     b.wait_for(
         "a newer frame",
         WAIT,
         &format!("return window.softbciProjection.lastFrame.t_secs > {t0} + 0.05;"),
     )
     .await;
-    b.eval(ATTRACTOR).await
+}
+
+/// Space switches the active axis to y; waits until the projection shows it.
+async fn space_to_axis_y(b: &Browser) {
+    hold(b, Key::Space, 0).await;
+    b.wait_for(
+        "axis y",
+        WAIT,
+        "return window.softbciProjection.lastFrame.axis === 'y';",
+    )
+    .await;
 }
 
 /// A console with `overlay` and no participant (nothing but the keys moves the attractor), a
@@ -318,13 +334,7 @@ async fn projection_honours_a_standing_unmirrored_view_and_its_arrow_keys() {
         "moved right by {du} px"
     );
     // Axis y: up arrow is up on this screen, base +y when the robot stands.
-    hold(&b, Key::Space, 0).await;
-    b.wait_for(
-        "axis y",
-        WAIT,
-        "return window.softbciProjection.lastFrame.axis === 'y';",
-    )
-    .await;
+    space_to_axis_y(&b).await;
     let a2 = b.eval(ATTRACTOR).await;
     hold(&b, Key::Up, 0).await;
     let a3 = settled(&b, f(&a2["t"])).await;
@@ -409,13 +419,7 @@ async fn projection_draws_the_scene_and_arrow_keys_move_the_attractor_on_screen(
     );
 
     // Space switches to y; down arrow moves down on screen (base +y: the robot hangs).
-    hold(&b, Key::Space, 0).await;
-    b.wait_for(
-        "axis y",
-        WAIT,
-        "return window.softbciProjection.lastFrame.axis === 'y';",
-    )
-    .await;
+    space_to_axis_y(&b).await;
     check_axis_arrow(&b.eval(&probe(true, true)).await, "y");
     let a4 = b.eval(ATTRACTOR).await;
     hold(&b, Key::Down, 200).await;
@@ -518,12 +522,7 @@ async fn an_adl_session_in_simulation_draws_the_nozzle_on_the_projection() {
     .await;
     // One more frame so the drawn frame is the ADL one.
     let t0 = f(&b.eval(&script).await["t"]);
-    b.wait_for(
-        "a newer frame",
-        WAIT,
-        &format!("return window.softbciProjection.lastFrame.t_secs > {t0} + 0.05;"),
-    )
-    .await;
+    newer_frame(&b, t0).await;
     let during = b.eval(&script).await;
     assert_eq!(during["adl"], true, "{during}");
     let inside = rgb(&during["inside"]);
@@ -1306,6 +1305,17 @@ async fn every_page_has_an_e_stop_that_works_without_the_token() {
     rig.stop().await;
 }
 
+/// `POST /api/study/next` asking for the accept step.
+async fn ask_for_accept(rig: &Console) -> (u16, Value) {
+    rest(
+        rig.addr,
+        "POST",
+        "/api/study/next",
+        Some(json!({ "step": "accept" })),
+    )
+    .await
+}
+
 /// The paper's seven steps, short: 6 trials per class, 2 s setpoints, a 10 s ADL task.
 const SHORT_PAPER_STUDY: &str = "[study]\nname = \"paper-short\"\n\
     [[study.steps]]\nid = \"calibrate_imagery\"\nkind = \"imagery_calibration\"\ntrials_per_class = 6\nseed = 3\n\
@@ -1417,13 +1427,7 @@ async fn an_experimenter_runs_the_papers_seven_step_study_from_the_dashboard() {
     assert_eq!(shown, json!(want), "seven steps, the first next");
 
     // A step out of order (another client, or a stale page): 409 with the reason, nothing runs.
-    let (s, e) = rest(
-        rig.addr,
-        "POST",
-        "/api/study/next",
-        Some(json!({ "step": "accept" })),
-    )
-    .await;
+    let (s, e) = ask_for_accept(&rig).await;
     assert_eq!(s, 409, "{e}");
     assert!(
         e["error"]
@@ -1457,13 +1461,7 @@ async fn an_experimenter_runs_the_papers_seven_step_study_from_the_dashboard() {
             if at_chance {
                 assert!(gate.starts_with("no-go: "), "{gate}");
                 assert_eq!(held, json!([true, false]), "held back at chance");
-                let (s, e) = rest(
-                    rig.addr,
-                    "POST",
-                    "/api/study/next",
-                    Some(json!({ "step": "accept" })),
-                )
-                .await;
+                let (s, e) = ask_for_accept(&rig).await;
                 assert_eq!(s, 409, "the server holds it back too: {e}");
                 b.click("study-anyway").await;
             } else {
