@@ -74,11 +74,27 @@ impl Motive {
     }
 }
 
+/// A receiver with `cfg`, and its events.
+fn spawn_receiver(cfg: &NatNetConfig) -> (Receiver<MocapEvent>, NatNetReceiver) {
+    let (tx, rx) = sync_channel(1024);
+    let rx_thread = NatNetReceiver::spawn(cfg, tx).unwrap();
+    (rx, rx_thread)
+}
+
 /// A receiver in listen mode on loopback, and its events.
 fn listening() -> (Receiver<MocapEvent>, NatNetReceiver) {
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
-    (rx, rx_thread)
+    spawn_receiver(&listen_config())
+}
+
+/// Unicast from a Motive whose command socket is on loopback at `command_port`.
+fn unicast_config(command_port: u16) -> NatNetConfig {
+    NatNetConfig {
+        mode: NatNetMode::Unicast,
+        server: Ipv4Addr::LOCALHOST,
+        command_port,
+        local_interface: Ipv4Addr::LOCALHOST,
+        ..NatNetConfig::default()
+    }
 }
 
 /// Whether `events` has a hold for `reason`.
@@ -302,15 +318,7 @@ fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
             keepalives
         })
         .unwrap();
-    let cfg = NatNetConfig {
-        mode: NatNetMode::Unicast,
-        server: Ipv4Addr::LOCALHOST,
-        command_port: port,
-        local_interface: Ipv4Addr::LOCALHOST,
-        ..NatNetConfig::default()
-    };
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&cfg, tx).unwrap();
+    let (rx, rx_thread) = spawn_receiver(&unicast_config(port));
     let events = drain(&rx, Duration::from_millis(400));
     let s = samples(&events);
     assert_eq!(s.len(), 30, "{events:?}");
@@ -364,15 +372,7 @@ fn unicast_reconnects_after_motive_restarts() {
             connects
         })
         .unwrap();
-    let cfg = NatNetConfig {
-        mode: NatNetMode::Unicast,
-        server: Ipv4Addr::LOCALHOST,
-        command_port: port,
-        local_interface: Ipv4Addr::LOCALHOST,
-        ..NatNetConfig::default()
-    };
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&cfg, tx).unwrap();
+    let (rx, rx_thread) = spawn_receiver(&unicast_config(port));
     let mut events = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(5);
     while samples(&events).len() < 50 && Instant::now() < deadline {
