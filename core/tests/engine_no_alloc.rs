@@ -10,9 +10,8 @@
 #[path = "support/engine_feed.rs"]
 mod engine_feed;
 
-use engine_feed::{DT, Feed, calibrate, load};
-use softbci_core::engine::{Command, Engine, EngineConfig, Event, Protocol};
-use softbci_core::offline::world::{ParticipantLevel, SimWorld, WorldConfig};
+use engine_feed::{DT, Feed, calibrate, fresh, start_free_control};
+use softbci_core::offline::world::ParticipantLevel;
 
 #[path = "support/counting.rs"]
 mod counting;
@@ -85,22 +84,9 @@ fn main() {
         "no actuation"
     );
 
-    let mut engine = Engine::new(EngineConfig::default()).expect("default engine");
-    let mut world = SimWorld::new(WorldConfig {
-        level: ParticipantLevel::Signal,
-        seed: 1,
-        ..WorldConfig::default()
-    })
-    .expect("default world");
+    let (mut engine, mut world) = fresh(ParticipantLevel::Signal, 1);
     let mut out = Vec::with_capacity(64);
-    load(&mut engine, &model, &mut out);
-    engine
-        .handle(
-            0.0,
-            Event::Command(Command::Start(Protocol::FreeControl)),
-            &mut out,
-        )
-        .expect("free control starts");
+    start_free_control(&mut engine, Some(&model), &mut out);
     let mut k = 0u64;
     results.push((
         "world step, free control, signal level",

@@ -74,6 +74,36 @@ impl Motive {
     }
 }
 
+/// A receiver with `cfg`, and its events.
+fn spawn_receiver(cfg: &NatNetConfig) -> (Receiver<MocapEvent>, NatNetReceiver) {
+    let (tx, rx) = sync_channel(1024);
+    let rx_thread = NatNetReceiver::spawn(cfg, tx).unwrap();
+    (rx, rx_thread)
+}
+
+/// A receiver in listen mode on loopback, and its events.
+fn listening() -> (Receiver<MocapEvent>, NatNetReceiver) {
+    spawn_receiver(&listen_config())
+}
+
+/// Unicast from a Motive whose command socket is on loopback at `command_port`.
+fn unicast_config(command_port: u16) -> NatNetConfig {
+    NatNetConfig {
+        mode: NatNetMode::Unicast,
+        server: Ipv4Addr::LOCALHOST,
+        command_port,
+        local_interface: Ipv4Addr::LOCALHOST,
+        ..NatNetConfig::default()
+    }
+}
+
+/// Whether `events` has a hold for `reason`.
+fn holds_for(events: &[MocapEvent], reason: HoldReason) -> bool {
+    events
+        .iter()
+        .any(|e| matches!(e, MocapEvent::Hold { reason: r, .. } if *r == reason))
+}
+
 fn drain(rx: &Receiver<MocapEvent>, settle: Duration) -> Vec<MocapEvent> {
     let mut out = Vec::new();
     let deadline = Instant::now() + settle;
@@ -111,8 +141,7 @@ fn expected_velocity() -> [f64; 3] {
 
 #[test]
 fn poses_are_mapped_to_the_base_frame_with_a_savgol_velocity() {
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
+    let (rx, rx_thread) = listening();
     let mut motive = Motive::new(rx_thread.local_addr());
     motive.send(40, |t| bodies(t).to_vec());
     let events = drain(&rx, Duration::from_millis(150));
@@ -164,8 +193,7 @@ fn poses_are_mapped_to_the_base_frame_with_a_savgol_velocity() {
 
 #[test]
 fn a_dropout_holds_with_a_reason_and_resets_the_velocity_window() {
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
+    let (rx, rx_thread) = listening();
     let mut motive = Motive::new(rx_thread.local_addr());
     motive.send(25, |t| bodies(t).to_vec());
     let events = drain(&rx, Duration::from_millis(250));
@@ -191,13 +219,7 @@ fn a_dropout_holds_with_a_reason_and_resets_the_velocity_window() {
     motive.send(150, |t| vec![bodies(t)[0], PlannedBody::dropout(4)]);
     let events = drain(&rx, Duration::from_millis(50));
     assert!(
-        events.iter().any(|e| matches!(
-            e,
-            MocapEvent::Hold {
-                reason: HoldReason::PlatformNotTracked,
-                ..
-            }
-        )),
+        holds_for(&events, HoldReason::PlatformNotTracked),
         "{events:?}"
     );
     assert!(samples(&events).is_empty());
@@ -206,22 +228,12 @@ fn a_dropout_holds_with_a_reason_and_resets_the_velocity_window() {
 
 #[test]
 fn a_missing_base_body_is_reported_and_garbage_datagrams_are_harmless() {
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&listen_config(), tx).unwrap();
+    let (rx, rx_thread) = listening();
     let to = rx_thread.local_addr();
     let mut motive = Motive::new(to);
     motive.send(150, |t| vec![bodies(t)[1]]);
     let events = drain(&rx, Duration::from_millis(50));
-    assert!(
-        events.iter().any(|e| matches!(
-            e,
-            MocapEvent::Hold {
-                reason: HoldReason::BaseMissing,
-                ..
-            }
-        )),
-        "{events:?}"
-    );
+    assert!(holds_for(&events, HoldReason::BaseMissing), "{events:?}");
     // Garbage: truncated frames, random bytes, a wrong message id.
     let good = SyntheticServer::new(Version::V4_1, CLOCK_HZ)
         .datagram(1, 1.0, &bodies(1.0))
@@ -249,6 +261,21 @@ fn a_missing_base_body_is_reported_and_garbage_datagrams_are_harmless() {
     rx_thread.stop();
 }
 
+/// What the fake Motive answers a connect request with (unicast, NatNet 4.1).
+fn motive_info() -> ServerInfo {
+    ServerInfo {
+        application_name: "Motive".into(),
+        server_version: Version::new(3, 1, 0, 0),
+        protocol_version: Version::V4_1,
+        high_res_clock_frequency: CLOCK_HZ,
+        connection: ConnectionInfo {
+            data_port: 1511,
+            multicast: false,
+            multicast_group: [239, 255, 42, 99],
+        },
+    }
+}
+
 #[test]
 fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
     let motive_cmd = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -262,17 +289,7 @@ fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
             let mut buf = [0u8; 2048];
             let (n, client) = motive_cmd.recv_from(&mut buf).unwrap();
             assert!(n >= 4 && u16::from_le_bytes([buf[0], buf[1]]) == natnet::NAT_CONNECT);
-            let info = ServerInfo {
-                application_name: "Motive".into(),
-                server_version: Version::new(3, 1, 0, 0),
-                protocol_version: Version::V4_1,
-                high_res_clock_frequency: CLOCK_HZ,
-                connection: ConnectionInfo {
-                    data_port: 1511,
-                    multicast: false,
-                    multicast_group: [239, 255, 42, 99],
-                },
-            };
+            let info = motive_info();
             motive_cmd
                 .send_to(&info.to_datagram().unwrap(), client)
                 .unwrap();
@@ -301,15 +318,7 @@ fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
             keepalives
         })
         .unwrap();
-    let cfg = NatNetConfig {
-        mode: NatNetMode::Unicast,
-        server: Ipv4Addr::LOCALHOST,
-        command_port: port,
-        local_interface: Ipv4Addr::LOCALHOST,
-        ..NatNetConfig::default()
-    };
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&cfg, tx).unwrap();
+    let (rx, rx_thread) = spawn_receiver(&unicast_config(port));
     let events = drain(&rx, Duration::from_millis(400));
     let s = samples(&events);
     assert_eq!(s.len(), 30, "{events:?}");
@@ -332,17 +341,7 @@ fn unicast_reconnects_after_motive_restarts() {
     let fake = std::thread::Builder::new()
         .name("fake-motive".into())
         .spawn(move || {
-            let info = ServerInfo {
-                application_name: "Motive".into(),
-                server_version: Version::new(3, 1, 0, 0),
-                protocol_version: Version::V4_1,
-                high_res_clock_frequency: CLOCK_HZ,
-                connection: ConnectionInfo {
-                    data_port: 1511,
-                    multicast: false,
-                    multicast_group: [239, 255, 42, 99],
-                },
-            };
+            let info = motive_info();
             let server = SyntheticServer::new(Version::V4_1, CLOCK_HZ);
             motive_cmd
                 .set_read_timeout(Some(Duration::from_secs(5)))
@@ -373,15 +372,7 @@ fn unicast_reconnects_after_motive_restarts() {
             connects
         })
         .unwrap();
-    let cfg = NatNetConfig {
-        mode: NatNetMode::Unicast,
-        server: Ipv4Addr::LOCALHOST,
-        command_port: port,
-        local_interface: Ipv4Addr::LOCALHOST,
-        ..NatNetConfig::default()
-    };
-    let (tx, rx) = sync_channel(1024);
-    let rx_thread = NatNetReceiver::spawn(&cfg, tx).unwrap();
+    let (rx, rx_thread) = spawn_receiver(&unicast_config(port));
     let mut events = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(5);
     while samples(&events).len() < 50 && Instant::now() < deadline {
