@@ -9,6 +9,7 @@ use std::sync::OnceLock;
 
 use anyhow::{Context, anyhow};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use softbci_core::offline::runner::{Trace, TraceSample};
 
@@ -264,6 +265,55 @@ pub(crate) fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
     })
 }
 
+/// A chart of `y_desc` over time, its mesh drawn.
+fn time_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: Range<f64>,
+    y: Range<f64>,
+    y_desc: &str,
+) -> anyhow::Result<TimeChart<'a, DB>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut chart = ChartBuilder::on(area)
+        .margin(8)
+        .x_label_area_size(28)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x, y)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(y_desc)
+        .label_style((FAMILY, 13))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    Ok(chart)
+}
+
+/// The step boundaries as vertical lines over the chart's height.
+fn step_lines<DB: DrawingBackend>(
+    chart: &mut TimeChart<'_, DB>,
+    trace: &Trace,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let y_range = chart.y_range();
+    for t in &trace.step_starts_s {
+        chart
+            .draw_series(LineSeries::new(
+                [(*t, y_range.start), (*t, y_range.end)],
+                STEP_LINE.stroke_width(1),
+            ))
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    Ok(())
+}
+
+type TimeChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
 /// One coordinate (0 = x, 1 = y) in mm over time: end effector, attractor, goal with the success
 /// band, step boundaries.
 fn position_panel<DB: DrawingBackend>(
@@ -285,29 +335,8 @@ where
         ]
     }));
     let name = if axis == 0 { "x [mm]" } else { "y [mm]" };
-    let mut chart = ChartBuilder::on(area)
-        .margin(8)
-        .x_label_area_size(28)
-        .y_label_area_size(60)
-        .build_cartesian_2d(time_range(s), padded(lo, hi))
-        .map_err(|e| anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(name)
-        .label_style((FAMILY, 13))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    let y_range = chart.y_range();
-    for t in &trace.step_starts_s {
-        chart
-            .draw_series(LineSeries::new(
-                [(*t, y_range.start), (*t, y_range.end)],
-                STEP_LINE.stroke_width(1),
-            ))
-            .map_err(|e| anyhow!("{e}"))?;
-    }
+    let mut chart = time_chart(area, time_range(s), padded(lo, hi), name)?;
+    step_lines(&mut chart, trace)?;
     // The goal as a piecewise-constant line with its success band (setpoint runs).
     let goal: Vec<(f64, f64)> = s
         .iter()
@@ -372,20 +401,7 @@ where
 {
     let (_, hi) = span(s.iter().map(|p| p.force_n));
     let hi = hi.max(adl.spray_force_n * 1.5);
-    let mut chart = ChartBuilder::on(area)
-        .margin(8)
-        .x_label_area_size(28)
-        .y_label_area_size(60)
-        .build_cartesian_2d(time_range(s), 0.0..hi * 1.08)
-        .map_err(|e| anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("button force [N]")
-        .label_style((FAMILY, 13))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+    let mut chart = time_chart(area, time_range(s), 0.0..hi * 1.08, "button force [N]")?;
     // Spray intervals.
     let mut start: Option<f64> = None;
     let mut spans = Vec::new();
@@ -449,29 +465,8 @@ where
             .iter()
             .flat_map(|(_, _, p)| p.iter().map(|(_, v)| *v)),
     );
-    let mut chart = ChartBuilder::on(area)
-        .margin(8)
-        .x_label_area_size(28)
-        .y_label_area_size(60)
-        .build_cartesian_2d(time_range(&trace.samples), padded(lo, hi))
-        .map_err(|e| anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(y_desc)
-        .label_style((FAMILY, 13))
-        .light_line_style(WHITE.mix(0.0))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    let y_range = chart.y_range();
-    for t in &trace.step_starts_s {
-        chart
-            .draw_series(LineSeries::new(
-                [(*t, y_range.start), (*t, y_range.end)],
-                STEP_LINE.stroke_width(1),
-            ))
-            .map_err(|e| anyhow!("{e}"))?;
-    }
+    let mut chart = time_chart(area, time_range(&trace.samples), padded(lo, hi), y_desc)?;
+    step_lines(&mut chart, trace)?;
     for (label, color, pts) in series {
         let color = *color;
         chart
