@@ -9,11 +9,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod support;
+
 use std::path::PathBuf;
 use std::process::Command;
 
 use clap::Parser;
 use softbci_server::experiment::{self, ExperimentArgs, Speed};
+use support::experiment_report;
 
 fn data_dir() -> PathBuf {
     std::env::var_os("SOFTBCI_SHARED_DIR")
@@ -99,13 +102,7 @@ fn the_issue_command_line_writes_decoding_and_control_figures_side_by_side() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let v = experiment_report(&run, &out);
     let num = |p: &str| v.pointer(p).and_then(serde_json::Value::as_f64);
     let sr = num("/success_rate").unwrap();
     assert!((0.0..=1.0).contains(&sr), "{sr}");

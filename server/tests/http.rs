@@ -3,34 +3,17 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod support;
+
 use std::time::Duration;
 
-use axum::body::Body;
-use axum::http::{Request, StatusCode};
+use axum::http::StatusCode;
 use futures_util::StreamExt;
-use http_body_util::BodyExt;
 use softbci_server::config::Config;
-use softbci_server::http::{AppState, router};
+use support::{Rig, TOKEN, call_with};
 use tokio_util::sync::CancellationToken;
-use tower::ServiceExt;
 
-const TOKEN: &str = "test-token-0123456789";
 static RIGS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-
-struct Rig {
-    state: AppState,
-    shutdown: CancellationToken,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Drop for Rig {
-    fn drop(&mut self) {
-        self.shutdown.cancel();
-        if let Some(t) = self.thread.take() {
-            t.join().unwrap();
-        }
-    }
-}
 
 fn rig() -> Rig {
     rig_with("")
@@ -38,27 +21,13 @@ fn rig() -> Rig {
 
 fn rig_with(overlay: &str) -> Rig {
     let text = format!("[sources]\nparticipant = \"label\"\n{overlay}");
-    let cfg = Config::from_layers(Some((&text, "test.toml"))).unwrap();
-    let mut settings = cfg.validate().unwrap();
     // Sessions record into a fresh temporary folder, never into the source tree.
-    settings.recordings = std::env::temp_dir().join(format!(
+    let dir = std::env::temp_dir().join(format!(
         "softbci-http-{}-{}",
         std::process::id(),
         RIGS.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     ));
-    let shutdown = CancellationToken::new();
-    let (live, thread) = softbci_server::startup::start(&settings, shutdown.clone()).unwrap();
-    Rig {
-        state: AppState {
-            token: TOKEN.into(),
-            live,
-            trainings: Default::default(),
-            origins: std::sync::Arc::new(settings.origins.clone()),
-            studies: softbci_server::study::StudyStore::for_settings(&settings),
-        },
-        shutdown,
-        thread: Some(thread),
-    }
+    Rig::start(dir, &text)
 }
 
 async fn call(
@@ -71,31 +40,6 @@ async fn call(
     let auth = token.map(|t| format!("Bearer {t}"));
     let headers: Vec<(&str, &str)> = auth.iter().map(|a| ("authorization", a.as_str())).collect();
     call_with(rig, method, path, &headers, body).await
-}
-
-/// `call` with arbitrary request headers (`Host`, `Origin`, `Authorization`, …).
-async fn call_with(
-    rig: &Rig,
-    method: &str,
-    path: &str,
-    headers: &[(&str, &str)],
-    body: Option<&str>,
-) -> (StatusCode, serde_json::Value) {
-    let mut req = Request::builder().method(method).uri(path);
-    for (k, v) in headers {
-        req = req.header(*k, *v);
-    }
-    if body.is_some() {
-        req = req.header("content-type", "application/json");
-    }
-    let req = req
-        .body(body.map_or_else(Body::empty, |b| Body::from(b.to_owned())))
-        .unwrap();
-    let resp = router(rig.state.clone()).oneshot(req).await.unwrap();
-    let status = resp.status();
-    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
-    let json = serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null);
-    (status, json)
 }
 
 /// Waits (5 s at most) until the published state satisfies `f`; returns it.

@@ -4,100 +4,28 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::PathBuf;
+mod support;
+
 use std::time::{Duration, Instant};
 
-use axum::body::Body;
-use axum::http::{Request, StatusCode};
-use http_body_util::BodyExt;
-use softbci_server::config::Config;
-use softbci_server::http::{AppState, router};
-use tokio_util::sync::CancellationToken;
-use tower::ServiceExt;
-
-const TOKEN: &str = "test-token-0123456789";
-
-struct Rig {
-    state: AppState,
-    shutdown: CancellationToken,
-    thread: Option<std::thread::JoinHandle<()>>,
-    dir: PathBuf,
-    /// Leave the recordings folder when dropped (a restart on the same folder follows).
-    keep: bool,
-}
-
-impl Drop for Rig {
-    fn drop(&mut self) {
-        self.shutdown.cancel();
-        if let Some(t) = self.thread.take() {
-            t.join().unwrap();
-        }
-        if !self.keep {
-            let _ = std::fs::remove_dir_all(&self.dir);
-        }
-    }
-}
-
-impl Rig {
-    /// Stops this console and starts a new one on the same recordings folder.
-    fn restart(mut self, overlay: &str) -> Rig {
-        self.keep = true;
-        let dir = self.dir.clone();
-        drop(self);
-        rig_in(dir, overlay)
-    }
-}
+use axum::http::StatusCode;
+use support::{Rig, TOKEN, call_with, experiment_report, get_page};
 
 fn rig(name: &str, overlay: &str) -> Rig {
     let dir = std::env::temp_dir().join(format!("softbci-sessions-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    rig_in(dir, overlay)
+    Rig::start(dir, overlay)
 }
 
-fn rig_in(dir: PathBuf, overlay: &str) -> Rig {
-    let cfg = Config::from_layers(Some((overlay, "test.toml"))).unwrap();
-    let mut settings = cfg.validate().unwrap();
-    settings.recordings = dir.clone();
-    let shutdown = CancellationToken::new();
-    let (live, thread) = softbci_server::startup::start(&settings, shutdown.clone()).unwrap();
-    Rig {
-        state: AppState {
-            token: TOKEN.into(),
-            live,
-            trainings: Default::default(),
-            origins: std::sync::Arc::new(settings.origins.clone()),
-            studies: softbci_server::study::StudyStore::for_settings(&settings),
-        },
-        shutdown,
-        thread: Some(thread),
-        dir,
-        keep: false,
-    }
-}
-
+/// A request with the operator token.
 async fn call(
     rig: &Rig,
     method: &str,
     path: &str,
     body: Option<&str>,
 ) -> (StatusCode, serde_json::Value) {
-    let mut req = Request::builder()
-        .method(method)
-        .uri(path)
-        .header("authorization", format!("Bearer {TOKEN}"));
-    if body.is_some() {
-        req = req.header("content-type", "application/json");
-    }
-    let req = req
-        .body(body.map_or_else(Body::empty, |b| Body::from(b.to_owned())))
-        .unwrap();
-    let resp = router(rig.state.clone()).oneshot(req).await.unwrap();
-    let status = resp.status();
-    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
-    (
-        status,
-        serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null),
-    )
+    let auth = format!("Bearer {TOKEN}");
+    call_with(rig, method, path, &[("authorization", auth.as_str())], body).await
 }
 
 /// Waits until the session `folder` has been seen running and then ended.
@@ -432,13 +360,7 @@ async fn softbci_calibration_sessions_serve_as_the_real_eeg_participants_recordi
         .arg(&out)
         .output()
         .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let v = experiment_report(&run, &out);
     let num = |p: &str| v.pointer(p).and_then(serde_json::Value::as_f64);
     // The simulated participant's synthetic EEG decodes well (CV ≈ 0.87 in docs/results.md).
     let cv = num("/calibration_cv_balanced_accuracy").unwrap();
@@ -741,20 +663,6 @@ fn journal_values(folder: &std::path::Path) -> Vec<serde_json::Value> {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect()
-}
-
-/// GET of a report page: status, content type, body.
-async fn get_page(rig: &Rig, path: &str) -> (StatusCode, String, String) {
-    let req = Request::builder().uri(path).body(Body::empty()).unwrap();
-    let resp = router(rig.state.clone()).oneshot(req).await.unwrap();
-    let status = resp.status();
-    let ctype = resp
-        .headers()
-        .get("content-type")
-        .map(|v| v.to_str().unwrap().to_owned())
-        .unwrap_or_default();
-    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
-    (status, ctype, String::from_utf8(bytes.to_vec()).unwrap())
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
