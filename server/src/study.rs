@@ -127,6 +127,7 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         unused("pipeline", s.pipeline.is_some(), kind == "train")?;
         unused("lda", s.lda.is_some(), kind == "train")?;
         unused("mains", s.mains.is_some(), kind == "train")?;
+        unused("prior", s.prior.is_some(), kind == "train")?;
         if let Some(t) = s.trials_per_class
             && !(2..=500).contains(&t)
         {
@@ -152,6 +153,7 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         one_of("pipeline", &s.pipeline, &crate::wire::PIPELINE_NAMES)?;
         one_of("lda", &s.lda, &["plain", "shrinkage"])?;
         one_of("mains", &s.mains, &["auto", "50", "60", "off"])?;
+        one_of("prior", &s.prior, &["balanced", "empirical"])?;
         match kind {
             "train" if !seen_calibration => {
                 return Err(at("a train step needs a calibration step before it".into()));
@@ -438,6 +440,7 @@ mod tests {
             pipeline: None,
             lda: None,
             mains: None,
+            prior: None,
         }
     }
 
@@ -485,6 +488,20 @@ mod tests {
         );
         let e = validate_protocol(&p(vec![step("x", "dance")])).unwrap_err();
         assert!(e.contains("unknown kind"), "{e}");
+        // Class priors: on train steps only, and only the two names.
+        let mut train = step("train", "train");
+        train.prior = Some("empirical".into());
+        assert!(validate_protocol(&p(vec![cal.clone(), train.clone()])).is_ok());
+        train.prior = Some("uniform".into());
+        let e = validate_protocol(&p(vec![cal.clone(), train])).unwrap_err();
+        assert!(
+            e.contains("prior \"uniform\": use balanced, empirical"),
+            "{e}"
+        );
+        let mut cal_prior = cal.clone();
+        cal_prior.prior = Some("balanced".into());
+        let e = validate_protocol(&p(vec![cal_prior])).unwrap_err();
+        assert!(e.contains("prior does not apply"), "{e}");
     }
 
     #[test]

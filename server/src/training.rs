@@ -7,8 +7,8 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 
 use softbci_core::decode::{
-    self, Cue, CueLabel, DecoderConfig, IcaRemoval, LdaKind, PipelineChoice, TrainedDecoder,
-    TrainingRecording, TrainingReport,
+    self, ClassPrior, Cue, CueLabel, DecoderConfig, IcaRemoval, LdaKind, PipelineChoice,
+    TrainedDecoder, TrainingRecording, TrainingReport,
 };
 use softbci_core::dsp::detect_mains;
 use softbci_core::experiment::graz::CueClass;
@@ -186,6 +186,15 @@ pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> 
         Some(other) => {
             return Err(TrainingError::Request(format!(
                 "lda: use \"plain\" or \"shrinkage\", got {other:?}"
+            )));
+        }
+    }
+    match req.prior.as_deref() {
+        None | Some("balanced") => config.prior = ClassPrior::Balanced,
+        Some("empirical") => config.prior = ClassPrior::Empirical,
+        Some(other) => {
+            return Err(TrainingError::Request(format!(
+                "prior: use \"balanced\" or \"empirical\", got {other:?}"
             )));
         }
     }

@@ -129,10 +129,34 @@ async fn calibrate_train_accept_and_drive_then_replay_identically() {
     let (s, e) = call(&rig, "POST", "/api/train", Some("{}")).await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
 
+    // Class priors: a name that does not exist is refused and names the field; `empirical` is
+    // honoured and stored with the model; the default is balanced.
+    let (s, e) = call(
+        &rig,
+        "POST",
+        "/api/train",
+        Some(&format!(r#"{{"imagery":["{imagery}"],"prior":"uniform"}}"#)),
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    assert!(e["error"].as_str().unwrap().contains("prior"), "{e}");
+    let (s, emp) = call(
+        &rig,
+        "POST",
+        "/api/train",
+        Some(&format!(
+            r#"{{"imagery":["{imagery}"],"prior":"empirical"}}"#
+        )),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{emp}");
+    assert_eq!(emp["report"]["config"]["prior"], "empirical");
+
     let body = format!(r#"{{"imagery":["{imagery}"],"jaw":["{jaw}"]}}"#);
     let (s, trained) = call(&rig, "POST", "/api/train", Some(&body)).await;
     assert_eq!(s, StatusCode::OK, "{trained}");
     let report = &trained["report"];
+    assert_eq!(report["config"]["prior"], "balanced");
     let ov = report["imagery"]["openvibe_cv"]["mean_accuracy"]
         .as_f64()
         .unwrap();

@@ -175,7 +175,8 @@ let training = null;
 async function train(icaRemove) {
   /** @type {import("/js/protocol.js").TrainRequest} */
   const body = { imagery: [...ticked.imagery], jaw: [...ticked.jaw], lda: byId("train-lda").value,
-    pipeline: byId("train-pipeline").value, mains: byId("train-mains").value };
+    pipeline: byId("train-pipeline").value, mains: byId("train-mains").value,
+    prior: byId("train-prior").value };
   if (icaRemove) body.ica_remove = icaRemove;
   if (!body.imagery.length && !body.jaw.length) {
     return say("train-msg", "tick at least one calibration session in the list", "error");

@@ -18,6 +18,7 @@ function describe(s) {
   if (s.step_secs != null) parts.push(`${s.step_secs} s per setpoint`);
   if (s.duration_secs != null) parts.push(`${s.duration_secs} s limit`);
   if (s.pipeline != null) parts.push(`${s.pipeline} pipeline`);
+  if (s.prior != null) parts.push(`${s.prior} class priors`);
   const name = ACTION_TEXT[s.kind] ?? SESSION_KINDS[s.kind] ?? s.kind;
   return parts.length ? `${name} (${parts.join(", ")})` : name;
 }

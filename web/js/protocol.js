@@ -349,6 +349,7 @@
  * @property {string|null} [pipeline] Train steps.
  * @property {string|null} [lda] Train steps.
  * @property {string|null} [mains] Train steps.
+ * @property {string|null} [prior] Train steps.
  */
 
 /**
@@ -395,6 +396,7 @@
  * @property {"plain"|"shrinkage"} [lda] The paper pipeline's LDA.
  * @property {"auto"|"paper"|"shrinkage"|"riemann"} [pipeline] Default paper.
  * @property {"auto"|"50"|"60"|"off"} [mains] Mains notch; default auto (detected from the EEG).
+ * @property {"balanced"|"empirical"} [prior] Class priors of the LDAs; default balanced.
  */
 
 /**

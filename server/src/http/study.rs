@@ -256,6 +256,7 @@ async fn train_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), 
         lda: spec.lda.clone(),
         pipeline: spec.pipeline.clone(),
         mains: spec.mains.clone(),
+        prior: spec.prior.clone(),
     };
     let (id, trained) = train_sessions(state, req).await?;
     let at_chance = [&trained.report.imagery, &trained.report.jaw]

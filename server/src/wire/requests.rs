@@ -206,6 +206,11 @@ pub struct TrainRequest {
     #[schema(schema_with = mains_schema)]
     #[serde(default)]
     pub mains: Option<String>,
+    /// Class priors of every LDA: `balanced` (½ each, default) or `empirical` (the
+    /// calibration's class shares).
+    #[schema(schema_with = prior_schema)]
+    #[serde(default)]
+    pub prior: Option<String>,
 }
 
 /// A training result waiting for the operator's decision.

@@ -84,6 +84,15 @@ pub(super) fn lda_schema() -> utoipa::openapi::Object {
     )
 }
 
+pub(super) fn prior_schema() -> utoipa::openapi::Object {
+    string_enum(
+        &["balanced", "empirical"],
+        true,
+        "Class priors of the LDAs: `balanced` (½ each, default) or `empirical` (the calibration's \
+         class shares, as OpenViBE and scikit-learn fit).",
+    )
+}
+
 /// The pipeline names `POST /api/train` accepts.
 pub const PIPELINE_NAMES: [&str; 4] = ["paper", "riemann", "auto", "shrinkage"];
 

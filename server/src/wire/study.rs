@@ -65,6 +65,10 @@ pub struct StudyStepSpec {
     #[schema(schema_with = mains_schema)]
     #[serde(default)]
     pub mains: Option<String>,
+    /// Train steps: the LDAs' class priors.
+    #[schema(schema_with = prior_schema)]
+    #[serde(default)]
+    pub prior: Option<String>,
 }
 
 /// `POST /api/study`: start a study for a participant.
