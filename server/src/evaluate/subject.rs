@@ -127,7 +127,7 @@ fn subject_rows(
         .collect()
 }
 
-/// Evaluates every folder (the work of [`run`] without printing).
+/// Evaluates every folder (the work of [`run`](super::run) without printing).
 ///
 /// # Errors
 /// The first failure, naming the folder or file.
