@@ -10,7 +10,7 @@
 //! `/usr/bin/chromedriver`). Screenshots go to [`artifacts_dir`].
 
 use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -59,11 +59,6 @@ fn tool(var: &str, default: &str, what: &str) -> PathBuf {
     path
 }
 
-fn free_loopback_port() -> u16 {
-    let l = TcpListener::bind("127.0.0.1:0").expect("bind a loopback port");
-    l.local_addr().expect("local addr").port()
-}
-
 /// A headless chromium session (see the module docs).
 pub struct Browser {
     /// The WebDriver client.
@@ -93,32 +88,52 @@ impl Browser {
         ));
         let _ = std::fs::remove_dir_all(&profile);
         std::fs::create_dir_all(&profile).expect("create the chromium profile folder");
-        let port = free_loopback_port();
-        let driver = Command::new(&chromedriver)
-            .arg(format!("--port={port}"))
-            .arg("--allowed-ips=127.0.0.1")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot run {}: {e}", chromedriver.display()));
-        let driver_addr = SocketAddr::from(([127, 0, 0, 1], port));
-        // Owned by a guard until the session exists, so a failure while connecting still kills
-        // the driver instead of leaking a chromedriver process.
-        let mut guard = PartialBrowser {
-            driver: Some(driver),
-            driver_addr,
-            session: None,
-            profile: profile.clone(),
-        };
-        let deadline = Instant::now() + Duration::from_secs(20);
-        while TcpStream::connect_timeout(&driver_addr, Duration::from_millis(200)).is_err() {
-            assert!(
-                Instant::now() < deadline,
-                "chromedriver did not listen on {driver_addr} within 20 s"
-            );
+        // The port comes from below the ephemeral range (a port taken with a bind to 0 and
+        // released can be handed to another socket before chromedriver binds it — a fresh run
+        // saw the session refused on such a port). What listens must be our chromedriver: if it
+        // exited (its port was taken after all), another port is tried.
+        let mut guard = None;
+        for _attempt in 0..3 {
+            // A failed attempt's guard removed the profile folder.
+            std::fs::create_dir_all(&profile).expect("create the chromium profile folder");
+            let port = crate::reliability::free_tcp_port();
+            let driver = Command::new(&chromedriver)
+                .arg(format!("--port={port}"))
+                .arg("--allowed-ips=127.0.0.1")
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap_or_else(|e| panic!("cannot run {}: {e}", chromedriver.display()));
+            let driver_addr = SocketAddr::from(([127, 0, 0, 1], port));
+            // Owned by a guard until the session exists, so a failure while connecting still
+            // kills the driver instead of leaking a chromedriver process.
+            let mut g = PartialBrowser {
+                driver: Some(driver),
+                driver_addr,
+                session: None,
+                profile: profile.clone(),
+            };
+            let deadline = Instant::now() + Duration::from_secs(20);
+            while TcpStream::connect_timeout(&driver_addr, Duration::from_millis(200)).is_err() {
+                assert!(
+                    Instant::now() < deadline,
+                    "chromedriver did not listen on {driver_addr} within 20 s"
+                );
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
             tokio::time::sleep(Duration::from_millis(50)).await;
+            let alive = g
+                .driver
+                .as_mut()
+                .is_some_and(|d| matches!(d.try_wait(), Ok(None)));
+            if alive {
+                guard = Some(g);
+                break;
+            }
         }
+        let mut guard = guard.expect("chromedriver stays up on one of three ports");
+        let driver_addr = guard.driver_addr;
         let mut args: Vec<String> = CHROMIUM_FLAGS.iter().map(|s| (*s).to_owned()).collect();
         args.push(format!("--user-data-dir={}", profile.display()));
         args.push(format!("--window-size={width},{height}"));

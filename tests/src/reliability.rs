@@ -60,6 +60,20 @@ impl Console {
 /// CI saw "Address already in use" from exactly that), walked per process from a pid-dependent
 /// start so parallel test binaries do not try the same ones.
 pub fn free_udp_port() -> u16 {
+    free_port("UDP", |port| {
+        UdpSocket::bind((Ipv4Addr::LOCALHOST, port)).is_ok()
+    })
+}
+
+/// [`free_udp_port`] for a TCP listener another process will bind (chromedriver): the same walk,
+/// checked with a TCP bind.
+pub fn free_tcp_port() -> u16 {
+    free_port("TCP", |port| {
+        std::net::TcpListener::bind((Ipv4Addr::LOCALHOST, port)).is_ok()
+    })
+}
+
+fn free_port(what: &str, free: impl Fn(u16) -> bool) -> u16 {
     static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
     const LO: u32 = 20_000;
     const SPAN: u32 = 12_000;
@@ -67,11 +81,11 @@ pub fn free_udp_port() -> u16 {
     for _ in 0..SPAN {
         let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let port = (LO + (start + k) % SPAN) as u16;
-        if UdpSocket::bind((Ipv4Addr::LOCALHOST, port)).is_ok() {
+        if free(port) {
             return port;
         }
     }
-    panic!("no free UDP port in {LO}..{}", LO + SPAN)
+    panic!("no free {what} port in {LO}..{}", LO + SPAN)
 }
 
 /// A console driving the servo emulator through the real Dynamixel driver, with its pose from
