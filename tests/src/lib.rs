@@ -4,6 +4,7 @@
 pub mod browser;
 pub mod http;
 pub mod netns;
+pub mod ports;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;

@@ -4,7 +4,7 @@
 //! consoles wired to the Dynamixel servo emulator. The HTTP client ([`crate::http`]) and the
 //! network namespace ([`crate::netns`]) are re-exported for the tests that import them from here.
 
-use std::net::{Ipv4Addr, SocketAddr, UdpSocket};
+use std::net::{Ipv4Addr, SocketAddr};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -54,39 +54,7 @@ impl Console {
     }
 }
 
-/// A loopback UDP port that is free now and that no other socket of this machine will be handed
-/// before the console binds it: below Linux's ephemeral range (32768–60999), where a bind to port
-/// 0 never lands (a port taken from that range and released could go to the next sender socket —
-/// CI saw "Address already in use" from exactly that), walked per process from a pid-dependent
-/// start so parallel test binaries do not try the same ones.
-pub fn free_udp_port() -> u16 {
-    free_port("UDP", |port| {
-        UdpSocket::bind((Ipv4Addr::LOCALHOST, port)).is_ok()
-    })
-}
-
-/// [`free_udp_port`] for a TCP listener another process will bind (chromedriver): the same walk,
-/// checked with a TCP bind.
-pub fn free_tcp_port() -> u16 {
-    free_port("TCP", |port| {
-        std::net::TcpListener::bind((Ipv4Addr::LOCALHOST, port)).is_ok()
-    })
-}
-
-fn free_port(what: &str, free: impl Fn(u16) -> bool) -> u16 {
-    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-    const LO: u32 = 20_000;
-    const SPAN: u32 = 12_000;
-    let start = (std::process::id() % 600) * 20;
-    for _ in 0..SPAN {
-        let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let port = (LO + (start + k) % SPAN) as u16;
-        if free(port) {
-            return port;
-        }
-    }
-    panic!("no free {what} port in {LO}..{}", LO + SPAN)
-}
+pub use crate::ports::{free_tcp_port, free_udp_port};
 
 /// A console driving the servo emulator through the real Dynamixel driver, with its pose from
 /// a [`MocapFeed`] at rest over NatNet (listen mode on loopback) and `eeg` as the BCI input.

@@ -116,11 +116,9 @@ fn emulate_dynamixel_answers_the_official_sdk_bulk_read_and_bulk_write_on_its_pt
 
 #[test]
 fn a_dry_run_console_drives_emulated_servos_from_emulated_openvibe_labels_with_natnet_pose() {
-    let mocap_port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .and_then(|s| s.local_addr())
-        .unwrap()
-        .port()
-        .to_string();
+    // The console binds this port after the emulator was told it: from below the ephemeral
+    // range, where no other socket is handed it in between.
+    let mocap_port = crate::ports::free_udp_port().to_string();
     let (dxl, dxl_keys) = emulator(&["dynamixel"]);
     let (mocap, mocap_keys) = emulator(&["natnet", "--port", &mocap_port]);
     let (ov, ov_keys) = emulator(&["openvibe", "--port", "0", "--pattern", "iiiiir"]);

@@ -8,5 +8,8 @@ mod common;
 mod emulate;
 mod export_bids;
 mod kill9;
+#[path = "../../../tests/src/ports.rs"]
+#[allow(dead_code)] // free_tcp_port: the e2e kit's
+mod ports;
 mod report;
 mod soak;
