@@ -153,7 +153,7 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         one_of("pipeline", &s.pipeline, &crate::wire::PIPELINE_NAMES)?;
         one_of("lda", &s.lda, &["plain", "shrinkage"])?;
         one_of("mains", &s.mains, &["auto", "50", "60", "off"])?;
-        one_of("prior", &s.prior, &["balanced", "empirical"])?;
+        one_of("prior", &s.prior, &crate::wire::PRIOR_NAMES)?;
         match kind {
             "train" if !seen_calibration => {
                 return Err(at("a train step needs a calibration step before it".into()));

@@ -189,14 +189,15 @@ pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> 
             )));
         }
     }
-    match req.prior.as_deref() {
-        None | Some("balanced") => config.prior = ClassPrior::Balanced,
-        Some("empirical") => config.prior = ClassPrior::Empirical,
-        Some(other) => {
-            return Err(TrainingError::Request(format!(
-                "prior: use \"balanced\" or \"empirical\", got {other:?}"
-            )));
-        }
+    if let Some(p) = &req.prior {
+        // As for the pipeline: exactly the names the OpenAPI document lists.
+        let known = crate::wire::PRIOR_NAMES.contains(&p.as_str());
+        config.prior = known
+            .then(|| ClassPrior::parse(p))
+            .flatten()
+            .ok_or_else(|| {
+                TrainingError::Request(format!("prior: use {}, got {p:?}", ClassPrior::NAMES))
+            })?;
     }
     if let Some(p) = &req.pipeline {
         // Exactly the names the OpenAPI document lists (the CLI's parser is more lenient).

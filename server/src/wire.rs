@@ -31,7 +31,7 @@ pub use presets::*;
 pub use requests::*;
 pub use scene::*;
 use schema::*;
-pub use schema::{PIPELINE_NAMES, SESSION_KINDS};
+pub use schema::{PIPELINE_NAMES, PRIOR_NAMES, SESSION_KINDS};
 pub use state::*;
 pub use study::*;
 

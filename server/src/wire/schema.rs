@@ -84,9 +84,12 @@ pub(super) fn lda_schema() -> utoipa::openapi::Object {
     )
 }
 
+/// The class-prior names `POST /api/train` and study train steps accept.
+pub const PRIOR_NAMES: [&str; 2] = ["balanced", "empirical"];
+
 pub(super) fn prior_schema() -> utoipa::openapi::Object {
     string_enum(
-        &["balanced", "empirical"],
+        &PRIOR_NAMES,
         true,
         "Class priors of the LDAs: `balanced` (½ each, default) or `empirical` (the calibration's \
          class shares, as OpenViBE and scikit-learn fit).",
