@@ -6,7 +6,7 @@
 use std::hash::{Hash, Hasher};
 
 use softbci_core::bmi::{ImageryClass, LabelPair};
-use softbci_core::control::ContactConfig;
+use softbci_core::control::{ContactConfig, ImpedanceGains};
 use softbci_core::decode::{self, DecoderConfig};
 use softbci_core::engine::{
     Command, Engine, EngineConfig, EngineError, Event, IntegralConfig, MarkerKind, Mode, Output,
@@ -690,4 +690,50 @@ fn integral_action_grows_at_its_gain_stops_at_its_bound_and_is_cleared_on_e_stop
     let first_zero = offsets.iter().position(|o| *o == [0.0, 0.0]).unwrap();
     assert!(first_zero > 0, "it integrated before contact was seen");
     assert!(offsets[first_zero..].iter().all(|o| *o == [0.0, 0.0]));
+}
+
+/// A stiffness change keeps the integral action's force `Kp·o`, not its shift `o`: a shift grown
+/// along the paper's compliant axis (50 N/m) must not pull six times harder when the stiffness
+/// there rises to 300 N/m (it yanked a pressed end effector off the ADL button's cap).
+#[test]
+fn a_stiffness_change_keeps_the_integral_force_and_its_bound() {
+    let integral = IntegralConfig {
+        gain_per_s: 2.0,
+        max_offset_m: 0.040,
+    };
+    let mut e = Engine::new(EngineConfig {
+        integral,
+        ..EngineConfig::default()
+    })
+    .unwrap();
+    let mut out = Vec::new();
+    let adl = ImpedanceGains::paper_adl();
+    cmd(&mut e, 0.0, Command::SetGains(adl), &mut out);
+    // Grows (the protocol's start clears it) for 0.2 s, well inside the 40 mm bound.
+    let o = stuck_robot_offsets(&mut e, 10, &mut out)[9];
+    assert!(o.iter().all(|v| v.abs() > 1e-4 && v.abs() < 0.01), "{o:?}");
+    let force = |k: &ImpedanceGains, o: [f64; 2]| k.kp() * softbci_core::model::Vec2::from(o);
+    let f = force(&adl, o);
+    let free = ImpedanceGains::paper_bci();
+    cmd(&mut e, 10.5 * DT, Command::SetGains(free), &mut out);
+    let o2 = e.snapshot().integral_offset_m;
+    let f2 = force(&free, o2);
+    assert!((f2 - f).norm() < 1e-12 * f.norm(), "{f:?} -> {f2:?}");
+    assert_ne!(o2, o, "the shift itself moved");
+    // Back to the anisotropic stiffness: the force is kept while the shift fits the bound, and
+    // a component that would not fit is held at it (the force then shrinks, never grows).
+    cmd(&mut e, 10.7 * DT, Command::SetGains(adl), &mut out);
+    let o3 = e.snapshot().integral_offset_m;
+    assert!(o3.iter().all(|v| v.abs() <= 0.040), "{o3:?}");
+    let unbounded = adl.kp().try_inverse().unwrap() * f2;
+    if unbounded.iter().all(|v| v.abs() <= 0.040) {
+        assert!((force(&adl, o3) - f).norm() < 1e-12 * f.norm());
+    } else {
+        assert!(force(&adl, o3).norm() < f.norm());
+    }
+    // With integral action off, a stiffness change leaves the shift at zero.
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let _ = stuck_robot_offsets(&mut e, 10, &mut out);
+    cmd(&mut e, 10.5 * DT, Command::SetGains(adl), &mut out);
+    assert_eq!(e.snapshot().integral_offset_m, [0.0, 0.0]);
 }

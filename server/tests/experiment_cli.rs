@@ -233,3 +233,44 @@ fn participant_stiffness_switches_presets_by_clenching_and_the_report_says_when(
     assert!(!status.status.success());
     assert!(String::from_utf8_lossy(&status.stderr).contains("contradict"));
 }
+
+/// On the fitted plant (integral action on, as the task needs there) the participant presses
+/// with `press` and releases to `free` while still pressed: the release must not drag the end
+/// effector off the cap (seed 1 slid off at the release, 20.7 s of spraying, while the integral
+/// shift grown at 50 N/m along the cap was kept instead of its force).
+#[test]
+fn on_the_fitted_plant_releasing_to_free_keeps_the_end_effector_on_the_cap() {
+    let out = out_dir("adl-participant-fitted");
+    let v = experiment(
+        &[
+            "adl",
+            "--stiffness",
+            "participant",
+            "--plant",
+            "fitted",
+            "--integral-gain",
+            "1",
+            "--integral-max-mm",
+            "40",
+            "--seed",
+            "1",
+            "--adl-secs",
+            "60",
+            "--no-sweep",
+            "--no-figures",
+        ],
+        &out,
+    );
+    let changes = v["preset_changes"].as_array().unwrap();
+    assert_eq!(changes.len(), 2, "{changes:?}");
+    assert_eq!(changes[1][1], "free");
+    let first_spray = num(&v["adl"]["time_to_first_spray_s"], "time_to_first_spray_s");
+    let sprayed = num(&v["adl"]["spray_duration_s"], "spray_duration_s");
+    assert_eq!(v["adl"]["slips"], 0, "{}", v["adl"]);
+    // Sprayed from the first spray to the run's end but for at most a second.
+    assert!(
+        sprayed > 60.0 - first_spray - 1.0,
+        "{sprayed} s of spraying"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -199,7 +199,10 @@ impl Engine {
             return;
         };
         if let Running::Adl { restore, .. } = &p.running {
+            let before = *self.controller.gains().kp();
             self.controller.set_gains(*restore);
+            self.integral_m =
+                control::keep_integral_force(self.integral_m, &before, restore.kp(), &self.config);
             self.transition = None;
             self.presets.set_active(self.presets.matching(restore));
         }
