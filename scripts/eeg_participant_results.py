@@ -120,15 +120,15 @@ def main():
             "online_imagery_balanced_accuracy": img_ba,
             "online_jaw_balanced_accuracy": jaw_ba,
             "eeg_success_rate": agg(eeg, "success_rate"),
-            "eeg_response_time_s": agg(eeg, "mean_response_time_s"),
+            "eeg_response_time_secs": agg(eeg, "mean_response_time_secs"),
             "eeg_axis_switches": agg(eeg, "axis_switches")[0],
             "imagery_reuse": agg(eeg, "imagery_reuse_factor")[0],
             "rest_reuse": agg(eeg, "rest_reuse_factor")[0],
             "label_success_rate": agg(label, "success_rate"),
-            "label_response_time_s": agg(label, "mean_response_time_s"),
+            "label_response_time_secs": agg(label, "mean_response_time_secs"),
             "online_imagery_error_correlation": rho,
             "bursty_success_rate": agg(bursty, "success_rate"),
-            "bursty_response_time_s": agg(bursty, "mean_response_time_s"),
+            "bursty_response_time_secs": agg(bursty, "mean_response_time_secs"),
         }
         rows.append(row)
         print(f"{s}: done", file=sys.stderr)
@@ -143,7 +143,7 @@ def main():
         curve.append({
             "imagery_accuracy": acc,
             "success_rate": agg(r, "success_rate"),
-            "response_time_s": agg(r, "mean_response_time_s"),
+            "response_time_secs": agg(r, "mean_response_time_secs"),
         })
 
     def f(v, d=3, scale=1.0):
@@ -158,11 +158,11 @@ def main():
     for r in sorted(rows, key=lambda r: (r["online_imagery_balanced_accuracy"] or 0.0,
                                          r["subject"])):
         es, ess = r["eeg_success_rate"]
-        et, ets = r["eeg_response_time_s"]
+        et, ets = r["eeg_response_time_secs"]
         ls, lss = r["label_success_rate"]
-        lt, lts = r["label_response_time_s"]
+        lt, lts = r["label_response_time_secs"]
         bs, bss = r["bursty_success_rate"]
-        bt, bts = r["bursty_response_time_s"]
+        bt, bts = r["bursty_response_time_secs"]
         print(
             f"| {r['subject']} | {f(r['cv_balanced_accuracy_trials'])} "
             f"| {f(r['online_imagery_accuracy'])} | {f(r['online_imagery_balanced_accuracy'])} "
@@ -177,8 +177,8 @@ def main():
     print("| --- | --- | --- |")
     for c in curve:
         print(f"| {c['imagery_accuracy']:.2f} | {f(c['success_rate'][0], 1, 100)} ± "
-              f"{f(c['success_rate'][1], 1, 100)} | {f(c['response_time_s'][0], 1)} ± "
-              f"{f(c['response_time_s'][1], 1)} |")
+              f"{f(c['success_rate'][1], 1, 100)} | {f(c['response_time_secs'][0], 1)} ± "
+              f"{f(c['response_time_secs'][1], 1)} |")
     with open(os.path.join(figs, "eeg_participant.json"), "w") as fh:
         json.dump({"seeds": a.seeds, "subjects": rows, "label_curve": curve}, fh, indent=1)
         fh.write("\n")
@@ -195,7 +195,7 @@ def plot(rows, curve, figs):
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4.2))
     for ax, key, lkey, scale, ylabel, paper in [
         (ax1, "eeg_success_rate", "success_rate", 100, "setpoints reached [%]", 66.7),
-        (ax2, "eeg_response_time_s", "response_time_s", 1, "mean response time [s]", 21.5),
+        (ax2, "eeg_response_time_secs", "response_time_secs", 1, "mean response time [s]", 21.5),
     ]:
         pts = [(r["cv_balanced_accuracy_trials"], r[key][0] * scale, r[key][1] * scale,
                 r["subject"]) for r in rows if r[key][0] is not None]

@@ -457,7 +457,7 @@ fn the_privileged_baseline_reaches_the_paper_setpoints() {
     assert_eq!(r.steps.len(), 4);
     for s in &r.steps {
         assert!(s.success, "{s:?}");
-        assert!(s.response_time_s.unwrap() < 2.0, "{s:?}");
+        assert!(s.response_time_secs.unwrap() < 2.0, "{s:?}");
         assert!(s.final_distance_m < 5e-4, "{s:?}");
     }
     assert!((r.success_rate - 1.0).abs() < 1e-12);

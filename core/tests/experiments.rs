@@ -56,7 +56,7 @@ fn the_privileged_baseline_reaches_every_setpoint_within_seconds() {
     assert_eq!(sp.steps.len(), 3);
     for s in &sp.steps {
         assert!(s.success, "{s:?}");
-        assert!(s.response_time_s.unwrap() < 2.0, "{s:?}");
+        assert!(s.response_time_secs.unwrap() < 2.0, "{s:?}");
         assert!(s.final_distance_m < 5e-4, "{s:?}");
     }
     assert!(
@@ -64,7 +64,7 @@ fn the_privileged_baseline_reaches_every_setpoint_within_seconds() {
         "progress ended at {last_task_t}"
     );
     // Trace: one sample every 5 ticks (0.1 s) and a marker per step.
-    assert_eq!(r.trace.step_starts_s.len(), 3);
+    assert_eq!(r.trace.step_starts_secs.len(), 3);
     assert!((r.trace.samples.len() as f64 - 180.0).abs() <= 1.0);
     assert_eq!(r.axis_switches, 0);
 }
@@ -80,10 +80,10 @@ fn a_label_participant_presses_the_button_until_it_sprays() {
     let a = r.adl.unwrap();
     let b = ButtonConfig::default();
     // Start (0, 135) mm → goal ≈ (7.3, 158.7) mm at ≤ 3.6 mm/s with a switch: ≥ 8 s.
-    let t_spray = a.time_to_first_spray_s.expect("it sprayed");
+    let t_spray = a.time_to_first_spray_secs.expect("it sprayed");
     assert!((8.0..40.0).contains(&t_spray), "{a:?}");
-    assert!(a.time_to_contact_s.unwrap() < t_spray);
-    assert!(a.spray_duration_s > 1.0 && a.spray_duration_s <= 45.0 - t_spray + 0.05);
+    assert!(a.time_to_contact_secs.unwrap() < t_spray);
+    assert!(a.spray_duration_secs > 1.0 && a.spray_duration_secs <= 45.0 - t_spray + 0.05);
     // The goal is 6 mm past the stop: Kp⊥ = 500 N/m can push at most ≈ 500 × 9 mm.
     assert!(
         a.peak_force_n > b.spray_force_n && a.peak_force_n < 5.0,
@@ -183,7 +183,7 @@ fn the_workspace_clamp_keeps_the_attractor_inside_and_off_it_follows_the_goal_ou
     assert_eq!(n_clamped, 0);
     assert!(n_free > 10, "{n_free}");
     // Both spray; without the clamp the attractor goes deeper and pushes harder.
-    assert!(clamped.time_to_first_spray_s.is_some() && free.time_to_first_spray_s.is_some());
+    assert!(clamped.time_to_first_spray_secs.is_some() && free.time_to_first_spray_secs.is_some());
     assert!(
         free.peak_force_n > clamped.peak_force_n,
         "{free:?} vs {clamped:?}"
@@ -258,7 +258,7 @@ fn mismatched_plant() -> PlantEffects {
         }),
         servo: Some(ServoConfig {
             dead_time_secs: 0.2,
-            max_speed_rad_s: Some(8.0),
+            max_speed_rad_per_s: Some(8.0),
             ticks_per_rev: Some(4096),
             ..ServoConfig::default()
         }),

@@ -444,7 +444,7 @@ fn in_the_adl_task_a_label_participant_clenches_for_press_at_the_nozzle_and_back
     println!("participant: {a:?}\n  presets {changes:?}\npaper: {b:?}");
     // Press once it sprays (a sustained clench through the label stream: 75 of 100 labels at
     // 85 % jaw accuracy, 5.6 s or less after asking), then free again after 10 s more spraying.
-    let first_spray = a.time_to_first_spray_s.expect("sprayed");
+    let first_spray = a.time_to_first_spray_secs.expect("sprayed");
     assert_eq!(changes.len(), 2, "{changes:?}");
     assert_eq!((changes[0].1.as_str(), changes[0].2), ("press", true));
     assert!(changes[0].0 > first_spray && changes[0].0 < first_spray + 5.6 + 0.1);

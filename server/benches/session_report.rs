@@ -68,15 +68,15 @@ fn bench(c: &mut Criterion) {
     let journal_mb =
         std::fs::metadata(folder.join("events.jsonl")).map_or(0, |m| m.len()) as f64 / 1e6;
     assert!(
-        r.duration_s > 590.0,
+        r.duration_secs > 590.0,
         "a {} s session is not the 10 minutes benched",
-        r.duration_s
+        r.duration_secs
     );
     let html = built.html().expect("html");
     eprintln!(
         "session: {:.0} s, {} journal entries ({journal_mb:.1} MB), {} state samples, {} labels, \
          {} commands; {}/{} steps reached; page {:.1} MB",
-        r.duration_s,
+        r.duration_secs,
         r.journal_entries,
         control.samples,
         control.labels,

@@ -5,7 +5,7 @@
 //! Each run is [`softbci_core::offline::runner::run`] — the Engine, the simulated plant and the
 //! simulated participant on a virtual clock — so the numbers come from the same code the live
 //! console runs. One seed writes `report.json` (per-step metrics; `success_rate` and
-//! `mean_response_time_s` at the top level), `summary.md`, `trace.csv` and the figures
+//! `mean_response_time_secs` at the top level), `summary.md`, `trace.csv` and the figures
 //! (`fig_xy`, `fig_q`, `fig_phi`, as SVG and PNG). `--seeds A..B` runs every seed (in parallel,
 //! `--jobs`), writes the aggregate (mean ± sd over seeds) to `report.json` and `summary.md`, each
 //! run to `runs/seed-N.json`, and the figures of the first seed. `fit` searches the label-level

@@ -24,15 +24,15 @@ pub struct RunMetrics {
     /// Steps in the run.
     pub steps: Option<usize>,
     /// Mean response time over the reached steps, s.
-    pub mean_response_time_s: Option<f64>,
+    pub mean_response_time_secs: Option<f64>,
     /// Mean over steps of the time within the radius, s.
-    pub mean_time_within_s: Option<f64>,
+    pub mean_time_within_secs: Option<f64>,
     /// RMSE of the distance to the setpoint over all steps, m.
     pub rmse_m: Option<f64>,
     /// ADL: time from the task start to the first spray, s.
-    pub time_to_first_spray_s: Option<f64>,
+    pub time_to_first_spray_secs: Option<f64>,
     /// ADL: total spray time, s.
-    pub spray_duration_s: Option<f64>,
+    pub spray_duration_secs: Option<f64>,
     /// Axis switches by jaw clench.
     pub axis_switches: usize,
     /// Impedance preset switches.
@@ -51,12 +51,12 @@ impl RunMetrics {
             success_rate: setpoint.map(|s| s.success_rate),
             steps_reached: setpoint.map(|s| s.steps.iter().filter(|s| s.success).count()),
             steps: setpoint.map(|s| s.steps.len()),
-            mean_response_time_s: setpoint.and_then(|s| s.mean_response_time_s),
-            mean_time_within_s: setpoint.map(|s| s.mean_time_within_s),
+            mean_response_time_secs: setpoint.and_then(|s| s.mean_response_time_secs),
+            mean_time_within_secs: setpoint.map(|s| s.mean_time_within_secs),
             rmse_m: setpoint.map(|s| s.rmse_m),
-            time_to_first_spray_s: adl.and_then(|a| a.time_to_first_spray_s),
-            spray_duration_s: adl.map(|a| a.spray_duration_s),
-            axis_switches: trace.axis_switches_s.len(),
+            time_to_first_spray_secs: adl.and_then(|a| a.time_to_first_spray_secs),
+            spray_duration_secs: adl.map(|a| a.spray_duration_secs),
+            axis_switches: trace.axis_switches_secs.len(),
             preset_switches: trace.preset_changes.len(),
             setpoint: setpoint.cloned(),
             adl: adl.copied(),
@@ -71,7 +71,7 @@ pub fn setpoint_of_trace(steps: &[SetpointStep], radius_m: f64, trace: &Trace) -
         steps.to_vec(),
         radius_m,
         0.0,
-        trace.samples.iter().map(|s| (s.t_s, s.ee_m)),
+        trace.samples.iter().map(|s| (s.t_secs, s.ee_m)),
     )
 }
 
@@ -99,7 +99,7 @@ mod tests {
         let r = runner::run(&cfg, &mut |_| {}).unwrap();
         let engine = r.setpoint.clone().unwrap();
         let trace = setpoint_of_trace(&steps, SUCCESS_RADIUS_M, &r.trace);
-        let period = r.trace.samples[1].t_s - r.trace.samples[0].t_s;
+        let period = r.trace.samples[1].t_secs - r.trace.samples[0].t_secs;
         assert!(period > 0.0 && period <= 0.1 + 1e-9, "{period}");
         assert_eq!(trace.steps.len(), 9);
         let mut late = 0;
@@ -108,12 +108,12 @@ mod tests {
             // A sample inside the radius is inside at every tick too (the Engine sees the pose a
             // few ticks late: 50 ms); the samples may miss a brief first graze of the edge, so
             // the trace's entry is never earlier and usually within a period.
-            if let (Some(a), Some(b)) = (e.response_time_s, t.response_time_s) {
+            if let (Some(a), Some(b)) = (e.response_time_secs, t.response_time_secs) {
                 assert!(b >= a - 0.05, "step {}: {a} vs {b}", e.index);
                 late += usize::from(b - a > period + 0.05);
             }
             assert!(
-                (e.time_within_s - t.time_within_s).abs() <= 2.0 * period,
+                (e.time_within_secs - t.time_within_secs).abs() <= 2.0 * period,
                 "step {}",
                 e.index
             );

@@ -92,7 +92,7 @@ pub struct SessionReport {
     /// Wall-clock start, RFC 3339 UTC.
     pub started_utc: String,
     /// Length, s.
-    pub duration_s: f64,
+    pub duration_secs: f64,
     /// EEG samples written.
     pub eeg_samples: u64,
     /// Cues per class.
@@ -273,14 +273,14 @@ pub fn build(dir: &Path, active: Option<&str>) -> Result<Built, ReportError> {
     }
     let complete = status == "complete" && notes.is_empty();
     let mut report = SessionReport {
-        schema: "softbci.session-report.v1",
+        schema: "softbci.session-report.v2",
         folder: manifest.folder.clone(),
         kind: manifest.kind.clone(),
         status,
         complete,
         notes,
         started_utc: manifest.started_utc.clone(),
-        duration_s: manifest.duration_secs,
+        duration_secs: manifest.duration_secs,
         eeg_samples: manifest.eeg.samples,
         cues: manifest.cues.clone(),
         note: manifest.note.clone(),

@@ -87,7 +87,7 @@ fn a_short_setpoint_run_writes_a_physical_report_and_valid_figures() {
         ],
         &out,
     );
-    assert_eq!(v["schema"], "softbci.experiment.v1");
+    assert_eq!(v["schema"], "softbci.experiment.v2");
     assert_eq!(v["seed"], 2);
     let sr = num(&v["success_rate"], "success_rate");
     assert!((0.0..=1.0).contains(&sr), "success rate {sr}");
@@ -100,7 +100,7 @@ fn a_short_setpoint_run_writes_a_physical_report_and_valid_figures() {
     for s in steps {
         let min_d = num(&s["min_distance_m"], "min_distance_m");
         let rmse = num(&s["rmse_m"], "rmse_m");
-        let within = num(&s["time_within_s"], "time_within_s");
+        let within = num(&s["time_within_secs"], "time_within_secs");
         // The robot's workspace spans a few cm: distances above 0.1 m are not physical.
         assert!(
             (0.0..0.1).contains(&min_d) && (min_d..0.1).contains(&rmse),
@@ -110,23 +110,23 @@ fn a_short_setpoint_run_writes_a_physical_report_and_valid_figures() {
         let success = s["success"].as_bool().unwrap();
         assert_eq!(success, min_d <= radius, "{s}");
         if success {
-            let rt = num(&s["response_time_s"], "response_time_s");
+            let rt = num(&s["response_time_secs"], "response_time_secs");
             assert!((0.0..=step_secs).contains(&rt), "{s}");
             reached += 1;
             response_sum += rt;
         } else {
-            assert!(s["response_time_s"].is_null(), "{s}");
+            assert!(s["response_time_secs"].is_null(), "{s}");
         }
     }
     assert!((sr - f64::from(reached) / 2.0).abs() < 1e-12);
     if reached > 0 {
-        let mrt = num(&v["mean_response_time_s"], "mean_response_time_s");
+        let mrt = num(&v["mean_response_time_secs"], "mean_response_time_secs");
         assert!(
             (mrt - response_sum / f64::from(reached)).abs() < 1e-9,
             "{mrt}"
         );
     } else {
-        assert!(v["mean_response_time_s"].is_null());
+        assert!(v["mean_response_time_secs"].is_null());
     }
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(summary.starts_with("# softbci experiment: setpoint (seed 2)"));
@@ -156,9 +156,9 @@ fn a_short_adl_run_reports_contact_metrics_in_physical_ranges() {
     // Spring 300 N/m over 3 mm plus a hard stop: pressing with Kp = 500 N/m along the normal and
     // a goal 6 mm past the stop cannot exceed a few newtons.
     assert!((0.0..10.0).contains(&peak), "peak force {peak}");
-    let spray = num(&a["spray_duration_s"], "spray_duration_s");
-    let contact = num(&a["contact_duration_s"], "contact_duration_s");
-    let duration = num(&a["duration_s"], "duration_s");
+    let spray = num(&a["spray_duration_secs"], "spray_duration_secs");
+    let contact = num(&a["contact_duration_secs"], "contact_duration_secs");
+    let duration = num(&a["duration_secs"], "duration_secs");
     assert!((duration - adl_secs).abs() < 0.1, "duration {duration}");
     assert!(spray >= 0.0 && spray <= contact + 1e-9 && contact <= duration + 1e-9);
     let depth = num(&a["max_depth_m"], "max_depth_m");
@@ -168,10 +168,10 @@ fn a_short_adl_run_reports_contact_metrics_in_physical_ranges() {
         "max_attractor_offset_spraying_m",
     );
     assert!((0.0..0.05).contains(&misalignment), "{misalignment}");
-    match a["time_to_first_spray_s"].as_f64() {
+    match a["time_to_first_spray_secs"].as_f64() {
         Some(t) => {
             assert!((0.0..=adl_secs).contains(&t) && spray > 0.0, "{a}");
-            let contact_t = num(&a["time_to_contact_s"], "time_to_contact_s");
+            let contact_t = num(&a["time_to_contact_secs"], "time_to_contact_secs");
             assert!(contact_t <= t, "{a}");
             assert!(peak >= 0.8, "sprayed below the 0.8 N threshold: {a}");
         }
@@ -201,7 +201,10 @@ fn participant_stiffness_switches_presets_by_clenching_and_the_report_says_when(
     );
     assert_eq!(v["settings"]["adl_stiffness"], "participant");
     let changes = v["preset_changes"].as_array().unwrap();
-    let first_spray = num(&v["adl"]["time_to_first_spray_s"], "time_to_first_spray_s");
+    let first_spray = num(
+        &v["adl"]["time_to_first_spray_secs"],
+        "time_to_first_spray_secs",
+    );
     // [task time, name, by jaw]: press once it sprays, free again 10 s later.
     assert_eq!(changes.len(), 2, "{changes:?}");
     assert_eq!(
@@ -264,8 +267,11 @@ fn on_the_fitted_plant_releasing_to_free_keeps_the_end_effector_on_the_cap() {
     let changes = v["preset_changes"].as_array().unwrap();
     assert_eq!(changes.len(), 2, "{changes:?}");
     assert_eq!(changes[1][1], "free");
-    let first_spray = num(&v["adl"]["time_to_first_spray_s"], "time_to_first_spray_s");
-    let sprayed = num(&v["adl"]["spray_duration_s"], "spray_duration_s");
+    let first_spray = num(
+        &v["adl"]["time_to_first_spray_secs"],
+        "time_to_first_spray_secs",
+    );
+    let sprayed = num(&v["adl"]["spray_duration_secs"], "spray_duration_secs");
     assert_eq!(v["adl"]["slips"], 0, "{}", v["adl"]);
     // Sprayed from the first spray to the run's end but for at most a second.
     assert!(

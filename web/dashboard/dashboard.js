@@ -383,7 +383,7 @@ function showBanner(f) {
   if (f.adl) {
     const a = f.adl;
     byId("protocol").textContent += ` · button ${fmt(a.normal_force_n, 2)} N${a.spraying ? " SPRAYING" : ""}` +
-      (a.time_to_first_spray_s != null ? ` · first spray at ${fmt(a.time_to_first_spray_s, 1)} s, ${a.sprays}×, ${fmt(a.spray_duration_s, 1)} s` : "");
+      (a.time_to_first_spray_secs != null ? ` · first spray at ${fmt(a.time_to_first_spray_secs, 1)} s, ${a.sprays}×, ${fmt(a.spray_duration_secs, 1)} s` : "");
   }
   const problems = [];
   if (f.last_control_error) problems.push(`controller: ${f.last_control_error[1]} (t = ${fmt(f.last_control_error[0], 1)} s)`);

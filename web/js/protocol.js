@@ -172,7 +172,7 @@
 /**
  * @typedef {Object} SetpointMsg
  * @property {number} success_rate
- * @property {number|null} mean_response_time_s
+ * @property {number|null} mean_response_time_secs
  * @property {Array<[boolean, number|null]>} steps
  */
 
@@ -261,8 +261,8 @@
  * @property {number} depth_m Present depression (0 when not touching).
  * @property {number} normal_force_n Present normal force.
  * @property {boolean} spraying The valve is open now.
- * @property {number|null} time_to_first_spray_s From the task start.
- * @property {number} spray_duration_s
+ * @property {number|null} time_to_first_spray_secs From the task start.
+ * @property {number} spray_duration_secs
  * @property {number} sprays Valve openings.
  * @property {number} peak_force_n
  * @property {number} max_attractor_offset_spraying_m Misalignment tolerated while spraying.

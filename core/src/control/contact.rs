@@ -131,8 +131,14 @@ impl ContactEstimator {
 
     /// One control tick: `dt_secs` since the last, the controller's Cartesian force `f_n` and
     /// the end-effector velocity.
-    pub fn update(&mut self, dt_secs: f64, f_n: &Vec2, ee_velocity_m_s: &Vec2) -> ContactEstimate {
-        if !(f_n.iter().all(|v| v.is_finite()) && ee_velocity_m_s.iter().all(|v| v.is_finite())) {
+    pub fn update(
+        &mut self,
+        dt_secs: f64,
+        f_n: &Vec2,
+        ee_velocity_m_per_s: &Vec2,
+    ) -> ContactEstimate {
+        if !(f_n.iter().all(|v| v.is_finite()) && ee_velocity_m_per_s.iter().all(|v| v.is_finite()))
+        {
             return self.estimate;
         }
         if self.primed {
@@ -143,7 +149,7 @@ impl ContactEstimator {
             self.primed = true;
         }
         let mag = self.f.norm();
-        let slow = ee_velocity_m_s.norm() <= self.config.max_speed_m_per_s;
+        let slow = ee_velocity_m_per_s.norm() <= self.config.max_speed_m_per_s;
         let in_contact = if self.estimate.in_contact {
             mag >= self.config.release_force_n
         } else {

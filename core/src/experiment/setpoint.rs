@@ -85,9 +85,9 @@ pub struct StepResult {
     /// Whether the end effector came within the success radius.
     pub success: bool,
     /// Time from step start to first entry, s.
-    pub response_time_s: Option<f64>,
+    pub response_time_secs: Option<f64>,
     /// Total time within the radius, s.
-    pub time_within_s: f64,
+    pub time_within_secs: f64,
     /// Root-mean-square distance to the setpoint over the step, m.
     pub rmse_m: f64,
     /// Smallest distance reached, m.
@@ -95,7 +95,7 @@ pub struct StepResult {
     /// Distance at the end of the step, m.
     pub final_distance_m: f64,
     /// Time covered by samples, s.
-    pub duration_s: f64,
+    pub duration_secs: f64,
 }
 
 /// Metrics over a run.
@@ -109,9 +109,9 @@ pub struct SetpointReport {
     /// Fraction of steps reached.
     pub success_rate: f64,
     /// Mean response time over the successful steps, s (None if none succeeded).
-    pub mean_response_time_s: Option<f64>,
+    pub mean_response_time_secs: Option<f64>,
     /// Mean over steps of the time within the radius, s.
-    pub mean_time_within_s: f64,
+    pub mean_time_within_secs: f64,
     /// RMSE over all samples of all steps, m.
     pub rmse_m: f64,
 }
@@ -121,9 +121,9 @@ struct Accumulator {
     t_start: f64,
     last_t: Option<f64>,
     first_entry: Option<f64>,
-    within_s: f64,
+    within_secs: f64,
     sum_sq_dt: f64,
-    covered_s: f64,
+    covered_secs: f64,
     min_d: f64,
     last_d: f64,
 }
@@ -134,9 +134,9 @@ impl Accumulator {
             t_start,
             last_t: None,
             first_entry: None,
-            within_s: 0.0,
+            within_secs: 0.0,
             sum_sq_dt: 0.0,
-            covered_s: 0.0,
+            covered_secs: 0.0,
             min_d: f64::INFINITY,
             last_d: f64::NAN,
         }
@@ -244,10 +244,10 @@ impl SetpointRun {
         let acc = &mut self.acc[i];
         if let Some(last) = acc.last_t {
             let dt = (t_secs - last).max(0.0);
-            acc.covered_s += dt;
+            acc.covered_secs += dt;
             acc.sum_sq_dt += acc.last_d * acc.last_d * dt;
             if acc.last_d <= radius {
-                acc.within_s += dt;
+                acc.within_secs += dt;
             }
             acc.last_t = Some(t_secs);
         }
@@ -259,9 +259,9 @@ impl SetpointRun {
         let (mut total_sq, mut total_t) = (0.0, 0.0);
         for (i, (step, acc)) in self.steps.iter().zip(&self.acc).enumerate() {
             total_sq += acc.sum_sq_dt;
-            total_t += acc.covered_s;
-            let rmse = if acc.covered_s > 0.0 {
-                (acc.sum_sq_dt / acc.covered_s).sqrt()
+            total_t += acc.covered_secs;
+            let rmse = if acc.covered_secs > 0.0 {
+                (acc.sum_sq_dt / acc.covered_secs).sqrt()
             } else if acc.last_d.is_finite() {
                 acc.last_d
             } else {
@@ -271,22 +271,22 @@ impl SetpointRun {
                 index: i,
                 setpoint_m: step.p_m,
                 success: acc.first_entry.is_some(),
-                response_time_s: acc.first_entry,
-                time_within_s: acc.within_s,
+                response_time_secs: acc.first_entry,
+                time_within_secs: acc.within_secs,
                 rmse_m: rmse,
                 min_distance_m: acc.min_d,
                 final_distance_m: acc.last_d,
-                duration_s: acc.covered_s,
+                duration_secs: acc.covered_secs,
             });
         }
         let n = steps.len().max(1) as f64;
-        let successes: Vec<f64> = steps.iter().filter_map(|s| s.response_time_s).collect();
+        let successes: Vec<f64> = steps.iter().filter_map(|s| s.response_time_secs).collect();
         SetpointReport {
             radius_m: self.radius_m,
             success_rate: successes.len() as f64 / n,
-            mean_response_time_s: (!successes.is_empty())
+            mean_response_time_secs: (!successes.is_empty())
                 .then(|| successes.iter().sum::<f64>() / successes.len() as f64),
-            mean_time_within_s: steps.iter().map(|s| s.time_within_s).sum::<f64>() / n,
+            mean_time_within_secs: steps.iter().map(|s| s.time_within_secs).sum::<f64>() / n,
             rmse_m: if total_t > 0.0 {
                 (total_sq / total_t).sqrt()
             } else {
@@ -353,8 +353,11 @@ mod tests {
         assert_eq!(r.steps.len(), 2);
         let s0 = r.steps[0];
         assert!(s0.success);
-        assert!((s0.response_time_s.unwrap() - 3.0).abs() < 0.011, "{s0:?}");
-        assert!((s0.time_within_s - 7.0).abs() < 0.02, "{s0:?}");
+        assert!(
+            (s0.response_time_secs.unwrap() - 3.0).abs() < 0.011,
+            "{s0:?}"
+        );
+        assert!((s0.time_within_secs - 7.0).abs() < 0.02, "{s0:?}");
         // RMSE: d(t) = 5-t mm for t<5, 0 after: sqrt(∫0^5 (5-t)² dt / 10) mm = sqrt(125/30) mm.
         assert!(
             (s0.rmse_m - (125.0f64 / 30.0).sqrt() * 1e-3).abs() < 2e-5,
@@ -364,7 +367,7 @@ mod tests {
         assert!(!s1.success);
         assert!((s1.min_distance_m - 0.01).abs() < 1e-12);
         assert!((r.success_rate - 0.5).abs() < 1e-12);
-        assert!((r.mean_response_time_s.unwrap() - 3.0).abs() < 0.011);
+        assert!((r.mean_response_time_secs.unwrap() - 3.0).abs() < 0.011);
     }
 
     #[test]
@@ -385,8 +388,8 @@ mod tests {
             t += if k.is_multiple_of(2) { 0.02 } else { 0.003 };
         }
         let (ra, rb) = (a.report().steps[0], b.report().steps[0]);
-        assert!((ra.time_within_s - 6.0).abs() < 0.03, "{ra:?}");
-        assert!((rb.time_within_s - 6.0).abs() < 0.03, "{rb:?}");
+        assert!((ra.time_within_secs - 6.0).abs() < 0.03, "{ra:?}");
+        assert!((rb.time_within_secs - 6.0).abs() < 0.03, "{rb:?}");
     }
 
     #[test]

@@ -91,10 +91,10 @@ impl PlantEffects {
             if !(s.dead_time_secs.is_finite() && (0.0..=1.0).contains(&s.dead_time_secs)) {
                 return bad("servo.dead_time_secs", "must be in [0, 1] s");
             }
-            if let Some(v) = s.max_speed_rad_s
+            if let Some(v) = s.max_speed_rad_per_s
                 && !(v.is_finite() && v > 0.0)
             {
-                return bad("servo.max_speed_rad_s", "must be positive");
+                return bad("servo.max_speed_rad_per_s", "must be positive");
             }
             if let Some(n) = s.ticks_per_rev
                 && n < 16

@@ -71,7 +71,7 @@ fn default_servo_step_secs() -> f64 {
 /// Per rod, with the goal `g` (the command delayed by `dead_time_secs`, rounded to the nearest
 /// of `ticks_per_rev` positions per 2π when set) and the servo angle `x`: no motion while
 /// `|g − x| ≤ dead_band_rad`; otherwise `x` moves towards `g` as a first-order lag of time
-/// constant `time_constant_secs` (0 = at once), at most `max_speed_rad_s` fast (the speed limit
+/// constant `time_constant_secs` (0 = at once), at most `max_speed_rad_per_s` fast (the speed limit
 /// of a torque-limited servo under load). Updated every `step_secs`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -84,9 +84,10 @@ pub struct ServoConfig {
     /// Delay from command to the servo acting on it (bus, firmware), s.
     #[cfg_attr(feature = "serde", serde(default))]
     pub dead_time_secs: f64,
-    /// Largest angular speed, rad/s (None = unlimited).
-    #[cfg_attr(feature = "serde", serde(default))]
-    pub max_speed_rad_s: Option<f64>,
+    /// Largest angular speed, rad/s (None = unlimited). Plant files written before the name
+    /// said `_per_s` (`max_speed_rad_s`) still read.
+    #[cfg_attr(feature = "serde", serde(default, alias = "max_speed_rad_s"))]
+    pub max_speed_rad_per_s: Option<f64>,
     /// Goal positions per revolution (None = continuous; the robot's servos: 4096).
     #[cfg_attr(feature = "serde", serde(default))]
     pub ticks_per_rev: Option<u32>,
@@ -104,7 +105,7 @@ impl Default for ServoConfig {
         Self {
             time_constant_secs: 0.0,
             dead_time_secs: 0.0,
-            max_speed_rad_s: None,
+            max_speed_rad_per_s: None,
             ticks_per_rev: None,
             dead_band_rad: 0.0,
             step_secs: default_servo_step_secs(),
@@ -213,7 +214,7 @@ impl Servo {
                 continue;
             }
             let mut d = err * gain;
-            if let Some(v) = c.max_speed_rad_s {
+            if let Some(v) = c.max_speed_rad_per_s {
                 d = d.clamp(-v * h_secs, v * h_secs);
             }
             self.angle_rad[j] += d;
@@ -303,7 +304,7 @@ mod tests {
     fn dead_time_delays_and_speed_limit_caps_the_rise() {
         let c = ServoConfig {
             dead_time_secs: 0.15,
-            max_speed_rad_s: Some(5.7),
+            max_speed_rad_per_s: Some(5.7),
             ..ServoConfig::default()
         };
         let mut s = Servo::new(c, Vec2::zeros());

@@ -226,13 +226,13 @@ where
             let areas = body.split_evenly((3, 1));
             let names = ["κ_b [rad/m]", "σ_sh [-]", "σ_a [-]"];
             for (i, area) in areas.iter().enumerate() {
-                let pts: Vec<(f64, f64)> = s.iter().map(|p| (p.t_s, p.q[i])).collect();
+                let pts: Vec<(f64, f64)> = s.iter().map(|p| (p.t_secs, p.q[i])).collect();
                 line_panel(area, trace, names[i], &[("q", EE, pts)])?;
             }
         }
         Figure::Actuation => {
-            let p1: Vec<(f64, f64)> = s.iter().map(|p| (p.t_s, p.phi_rad[0])).collect();
-            let p2: Vec<(f64, f64)> = s.iter().map(|p| (p.t_s, p.phi_rad[1])).collect();
+            let p1: Vec<(f64, f64)> = s.iter().map(|p| (p.t_secs, p.phi_rad[0])).collect();
+            let p2: Vec<(f64, f64)> = s.iter().map(|p| (p.t_secs, p.phi_rad[1])).collect();
             line_panel(&body, trace, "φ [rad]", &[("φ₁", EE, p1), ("φ₂", PHI2, p2)])?;
         }
     }
@@ -240,8 +240,8 @@ where
 }
 
 fn time_range(s: &[TraceSample]) -> Range<f64> {
-    let t0 = s.first().map_or(0.0, |p| p.t_s.min(0.0));
-    let t1 = s.last().map_or(1.0, |p| p.t_s).max(t0 + 1e-3);
+    let t0 = s.first().map_or(0.0, |p| p.t_secs.min(0.0));
+    let t1 = s.last().map_or(1.0, |p| p.t_secs).max(t0 + 1e-3);
     t0..t1
 }
 
@@ -301,7 +301,7 @@ where
     DB::ErrorType: 'static,
 {
     let y_range = chart.y_range();
-    for t in &trace.step_starts_s {
+    for t in &trace.step_starts_secs {
         chart
             .draw_series(LineSeries::new(
                 [(*t, y_range.start), (*t, y_range.end)],
@@ -340,7 +340,7 @@ where
     // The goal as a piecewise-constant line with its success band (setpoint runs).
     let goal: Vec<(f64, f64)> = s
         .iter()
-        .filter_map(|p| p.goal_m.map(|g| (p.t_s, mm(g[axis]))))
+        .filter_map(|p| p.goal_m.map(|g| (p.t_secs, mm(g[axis]))))
         .collect();
     if ctx.adl.is_none() && !goal.is_empty() {
         let r = mm(ctx.radius_m);
@@ -366,12 +366,14 @@ where
         (
             "attractor",
             ATTRACTOR,
-            s.iter().map(|p| (p.t_s, mm(p.attractor_m[axis]))).collect(),
+            s.iter()
+                .map(|p| (p.t_secs, mm(p.attractor_m[axis])))
+                .collect(),
         ),
         (
             "end effector",
             EE,
-            s.iter().map(|p| (p.t_s, mm(p.ee_m[axis]))).collect(),
+            s.iter().map(|p| (p.t_secs, mm(p.ee_m[axis]))).collect(),
         ),
     ];
     for (label, color, pts) in series {
@@ -407,16 +409,16 @@ where
     let mut spans = Vec::new();
     for p in s {
         match (p.spraying, start) {
-            (true, None) => start = Some(p.t_s),
+            (true, None) => start = Some(p.t_secs),
             (false, Some(t0)) => {
-                spans.push((t0, p.t_s));
+                spans.push((t0, p.t_secs));
                 start = None;
             }
             _ => {}
         }
     }
     if let (Some(t0), Some(last)) = (start, s.last()) {
-        spans.push((t0, last.t_s));
+        spans.push((t0, last.t_secs));
     }
     chart
         .draw_series(
@@ -439,7 +441,7 @@ where
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], GOAL.stroke_width(1)));
     chart
         .draw_series(LineSeries::new(
-            s.iter().map(|p| (p.t_s, p.force_n)),
+            s.iter().map(|p| (p.t_secs, p.force_n)),
             EE.stroke_width(2),
         ))
         .map_err(|e| anyhow!("{e}"))?

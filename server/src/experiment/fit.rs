@@ -17,7 +17,7 @@ use serde::Serialize;
 use super::{ExperimentArgs, PAPER, Speed, Stat, build, parse_seeds, run_seeds};
 
 const SR_SCALE: f64 = 0.02;
-const RT_SCALE_S: f64 = 0.5;
+const RT_SCALE_SECS: f64 = 0.5;
 const ACCURACY_BOUNDS: (f64, f64) = (0.5, 0.99);
 const TOLERANCE_BOUNDS_MM: (f64, f64) = (0.2, 10.0);
 
@@ -31,7 +31,7 @@ pub struct Point {
     /// Success rate over seeds.
     pub success_rate: Stat,
     /// Mean response time over seeds, s.
-    pub mean_response_time_s: Option<Stat>,
+    pub mean_response_time_secs: Option<Stat>,
     /// Objective.
     pub objective: f64,
     /// `grid`, `nelder-mead` or `validation`.
@@ -56,7 +56,7 @@ pub struct FitReport {
     /// Targets.
     pub target_success_rate: f64,
     /// Target mean response time, s.
-    pub target_mean_response_time_s: f64,
+    pub target_mean_response_time_secs: f64,
 }
 
 fn parse_grid(text: &str, what: &str) -> anyhow::Result<Vec<f64>> {
@@ -108,16 +108,16 @@ impl Evaluator<'_> {
         let rt = Stat::of(
             results
                 .iter()
-                .filter_map(|r| r.setpoint.as_ref().and_then(|s| s.mean_response_time_s)),
+                .filter_map(|r| r.setpoint.as_ref().and_then(|s| s.mean_response_time_secs)),
         );
         let rt_mean = rt.map_or(f64::INFINITY, |s| s.mean);
         let objective = ((sr.mean - PAPER.bci_success_rate) / SR_SCALE).powi(2)
-            + ((rt_mean - PAPER.bci_mean_response_time_s) / RT_SCALE_S).powi(2);
+            + ((rt_mean - PAPER.bci_mean_response_time_secs) / RT_SCALE_SECS).powi(2);
         Ok(Point {
             accuracy: x[0],
             tolerance_mm: x[1],
             success_rate: sr,
-            mean_response_time_s: rt,
+            mean_response_time_secs: rt,
             objective,
             stage,
         })
@@ -137,7 +137,7 @@ impl Evaluator<'_> {
             p.accuracy,
             p.tolerance_mm,
             p.success_rate.mean,
-            p.mean_response_time_s
+            p.mean_response_time_secs
                 .map_or("–".into(), |s| format!("{:.2}", s.mean)),
             p.objective
         );
@@ -282,14 +282,14 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         )?)
     };
     let report = FitReport {
-        schema: "softbci.experiment.fit.v1",
+        schema: "softbci.experiment.fit.v2",
         seeds,
         evaluations: ev.log.clone(),
         best,
         validation,
         validation_seeds,
         target_success_rate: PAPER.bci_success_rate,
-        target_mean_response_time_s: PAPER.bci_mean_response_time_s,
+        target_mean_response_time_secs: PAPER.bci_mean_response_time_secs,
     };
     let json = args.out.join("fit.json");
     std::fs::write(&json, serde_json::to_string_pretty(&report)?)
@@ -303,7 +303,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         best.tolerance_mm,
         best.success_rate.mean,
         best.success_rate.sd,
-        best.mean_response_time_s
+        best.mean_response_time_secs
             .map_or("–".into(), |s| format!("{:.2} ± {:.2}", s.mean, s.sd)),
         best.objective,
         json.display(),
@@ -318,8 +318,8 @@ fn fit_md(r: &FitReport) -> String {
     let _ = writeln!(
         t,
         "Target: success rate {:.3}, mean response time {:.1} s. Objective \
-         J = ((SR − target)/{SR_SCALE})² + ((RT − target)/{RT_SCALE_S} s)².\n",
-        r.target_success_rate, r.target_mean_response_time_s
+         J = ((SR − target)/{SR_SCALE})² + ((RT − target)/{RT_SCALE_SECS} s)².\n",
+        r.target_success_rate, r.target_mean_response_time_secs
     );
     let _ = writeln!(
         t,
@@ -335,7 +335,7 @@ fn fit_md(r: &FitReport) -> String {
             p.tolerance_mm,
             p.success_rate.mean,
             p.success_rate.sd,
-            p.mean_response_time_s
+            p.mean_response_time_secs
                 .map_or("–".into(), |s| format!("{:.2} ± {:.2}", s.mean, s.sd)),
             p.objective
         );

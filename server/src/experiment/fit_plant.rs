@@ -41,7 +41,7 @@ pub const BOUNDS: [Bound; 5] = [
         start: 0.0,
     },
     Bound {
-        key: "servo.max_speed_rad_s",
+        key: "servo.max_speed_rad_per_s",
         lo: 2.0,
         hi: 40.0,
         start: 40.0,
@@ -72,7 +72,7 @@ pub fn effects_of(x: &[f64; 5]) -> PlantEffects {
     PlantEffects {
         servo: Some(ServoConfig {
             dead_time_secs: x[0],
-            max_speed_rad_s: Some(x[1]),
+            max_speed_rad_per_s: Some(x[1]),
             time_constant_secs: 0.02,
             ticks_per_rev: Some(DYNAMIXEL_TICKS_PER_REV),
             ..ServoConfig::default()
@@ -323,7 +323,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     std::fs::write(&plant_path, &toml_text)
         .with_context(|| format!("writing {}", plant_path.display()))?;
     let report = FitPlantReport {
-        schema: "softbci.fit-plant.v1",
+        schema: "softbci.fit-plant.v2",
         fit: fit_report,
         runs: per_run,
     };
@@ -353,15 +353,15 @@ mod tests {
 
     /// A synthetic run: a staircase of twist commands replayed on a known plant.
     fn synthetic(truth: &PlantEffects) -> TidyRun {
-        let mut t_s = Vec::new();
+        let mut t_secs = Vec::new();
         let mut phi_rad = Vec::new();
         let levels = [[0.5, 0.5], [2.0, 1.0], [1.0, 2.5], [3.0, 3.0], [1.5, 0.5]];
         for k in 0..(5 * 40) {
-            t_s.push(f64::from(k) * 0.025);
+            t_secs.push(f64::from(k) * 0.025);
             phi_rad.push(levels[(k / 40) as usize]);
         }
         let mut run = TidyRun {
-            t_s,
+            t_secs,
             phi_rad,
             ee_m: Vec::new(),
         };

@@ -12,13 +12,13 @@ pub struct PaperFigures {
     /// BCI run: success rate as the paper states it (6 of 9).
     pub bci_success_rate: f64,
     /// BCI run: mean response time, s.
-    pub bci_mean_response_time_s: f64,
+    pub bci_mean_response_time_secs: f64,
     /// Re-computation from the digitised plots (`shared/spec/bmi-pipeline.md` §(c.4)).
     pub digitised_success_rate: f64,
     /// Re-computation: mean response time, s.
-    pub digitised_mean_response_time_s: f64,
+    pub digitised_mean_response_time_secs: f64,
     /// The ADL task was done in, s.
-    pub adl_done_s: f64,
+    pub adl_done_secs: f64,
 }
 
 /// The paper's numbers.
@@ -26,10 +26,10 @@ pub const PAPER: PaperFigures = PaperFigures {
     bci_steps_reached: 6,
     steps: 9,
     bci_success_rate: 6.0 / 9.0,
-    bci_mean_response_time_s: 21.5,
+    bci_mean_response_time_secs: 21.5,
     digitised_success_rate: 5.0 / 9.0,
-    digitised_mean_response_time_s: 19.7,
-    adl_done_s: 86.0,
+    digitised_mean_response_time_secs: 19.7,
+    adl_done_secs: 86.0,
 };
 
 /// How the run was configured (written into the reports).
@@ -83,7 +83,7 @@ pub struct SingleReport {
     /// Fraction of steps reached (setpoint runs).
     pub success_rate: Option<f64>,
     /// Mean response time over the reached steps, s.
-    pub mean_response_time_s: Option<f64>,
+    pub mean_response_time_secs: Option<f64>,
     /// The decoder's calibration CV: imagery trial-wise CV balanced accuracy over windows
     /// (signal level: the simulated calibration; real-EEG level: the training runs).
     pub calibration_cv_balanced_accuracy: Option<f64>,
@@ -161,7 +161,7 @@ pub struct StepAggregate {
     /// Fraction of seeds that reached it.
     pub success_fraction: f64,
     /// Response time over the seeds that reached it, s.
-    pub response_time_s: Option<Stat>,
+    pub response_time_secs: Option<Stat>,
     /// Smallest distance reached, m.
     pub min_distance_m: Option<Stat>,
 }
@@ -172,19 +172,19 @@ pub struct Aggregate {
     /// Per-seed success rate.
     pub success_rate: Option<Stat>,
     /// Per-seed mean response time, s.
-    pub mean_response_time_s: Option<Stat>,
+    pub mean_response_time_secs: Option<Stat>,
     /// Per-seed mean time within the radius, s.
-    pub mean_time_within_s: Option<Stat>,
+    pub mean_time_within_secs: Option<Stat>,
     /// Per-seed RMSE, m.
     pub rmse_m: Option<Stat>,
     /// Per step.
     pub steps: Vec<StepAggregate>,
     /// ADL: time to the first spray, s (over the seeds that sprayed).
-    pub time_to_first_spray_s: Option<Stat>,
+    pub time_to_first_spray_secs: Option<Stat>,
     /// ADL: fraction of seeds that sprayed.
     pub sprayed_fraction: Option<f64>,
     /// ADL: spray duration, s.
-    pub spray_duration_s: Option<Stat>,
+    pub spray_duration_secs: Option<Stat>,
     /// ADL: peak force, N.
     pub peak_force_n: Option<Stat>,
     /// ADL: attractor offset from the nozzle axis tolerated while spraying, m.
@@ -196,7 +196,7 @@ pub struct Aggregate {
     /// ADL: preset switches per run.
     pub preset_switches: Option<Stat>,
     /// ADL: task time of the first switch to `press`, s (participant stiffness).
-    pub first_press_s: Option<Stat>,
+    pub first_press_secs: Option<Stat>,
     /// Imagery CV balanced accuracy of the calibration (signal level: simulated; real-EEG
     /// level: the training runs, the same every seed).
     pub imagery_cv_balanced_accuracy: Option<Stat>,
@@ -222,9 +222,9 @@ pub struct RunLine {
     /// Success rate.
     pub success_rate: Option<f64>,
     /// Mean response time, s.
-    pub mean_response_time_s: Option<f64>,
+    pub mean_response_time_secs: Option<f64>,
     /// ADL: time to the first spray, s.
-    pub time_to_first_spray_s: Option<f64>,
+    pub time_to_first_spray_secs: Option<f64>,
     /// Real-EEG level: pseudo-online imagery label balanced accuracy.
     pub online_imagery_balanced_accuracy: Option<f64>,
 }
@@ -241,7 +241,7 @@ pub struct AggregateReport {
     /// Mean over seeds of the success rate.
     pub success_rate: Option<f64>,
     /// Mean over seeds of the mean response time, s.
-    pub mean_response_time_s: Option<f64>,
+    pub mean_response_time_secs: Option<f64>,
     /// Mean over seeds of the decoder's calibration CV balanced accuracy (imagery, windows).
     pub calibration_cv_balanced_accuracy: Option<f64>,
     /// Mean over seeds of the pseudo-online imagery label balanced accuracy (real-EEG level).
@@ -268,11 +268,11 @@ pub(super) fn single(
 ) -> SingleReport {
     let m = run_metrics(r);
     SingleReport {
-        schema: "softbci.experiment.v1",
+        schema: "softbci.experiment.v2",
         settings: settings.clone(),
         seed: r.seed,
         success_rate: m.success_rate,
-        mean_response_time_s: m.mean_response_time_s,
+        mean_response_time_secs: m.mean_response_time_secs,
         calibration_cv_balanced_accuracy: r.calibration.map(|c| c.imagery_cv_balanced_accuracy),
         online_imagery_balanced_accuracy: r.online.and_then(|o| o.imagery_balanced_accuracy),
         setpoint: r.setpoint.clone(),
@@ -306,29 +306,31 @@ pub(super) fn aggregate(
                 setpoint_m: runs.first().map_or([0.0; 2], |s| s.setpoint_m),
                 success_fraction: runs.iter().filter(|s| s.success).count() as f64
                     / runs.len().max(1) as f64,
-                response_time_s: Stat::of(runs.iter().filter_map(|s| s.response_time_s)),
+                response_time_secs: Stat::of(runs.iter().filter_map(|s| s.response_time_secs)),
                 min_distance_m: Stat::of(runs.iter().map(|s| s.min_distance_m)),
             }
         })
         .collect();
     let agg = Aggregate {
         success_rate: Stat::of(metrics.iter().filter_map(|m| m.success_rate)),
-        mean_response_time_s: Stat::of(metrics.iter().filter_map(|m| m.mean_response_time_s)),
-        mean_time_within_s: Stat::of(metrics.iter().filter_map(|m| m.mean_time_within_s)),
+        mean_response_time_secs: Stat::of(metrics.iter().filter_map(|m| m.mean_response_time_secs)),
+        mean_time_within_secs: Stat::of(metrics.iter().filter_map(|m| m.mean_time_within_secs)),
         rmse_m: Stat::of(metrics.iter().filter_map(|m| m.rmse_m)),
         steps,
-        time_to_first_spray_s: Stat::of(metrics.iter().filter_map(|m| m.time_to_first_spray_s)),
+        time_to_first_spray_secs: Stat::of(
+            metrics.iter().filter_map(|m| m.time_to_first_spray_secs),
+        ),
         sprayed_fraction: (!adl.is_empty()).then(|| {
             adl.iter()
-                .filter(|a| a.time_to_first_spray_s.is_some())
+                .filter(|a| a.time_to_first_spray_secs.is_some())
                 .count() as f64
                 / adl.len() as f64
         }),
-        spray_duration_s: Stat::of(metrics.iter().filter_map(|m| m.spray_duration_s)),
+        spray_duration_secs: Stat::of(metrics.iter().filter_map(|m| m.spray_duration_secs)),
         peak_force_n: Stat::of(adl.iter().map(|a| a.peak_force_n)),
         max_attractor_offset_spraying_m: Stat::of(
             adl.iter()
-                .filter(|a| a.time_to_first_spray_s.is_some())
+                .filter(|a| a.time_to_first_spray_secs.is_some())
                 .map(|a| a.max_attractor_offset_spraying_m),
         ),
         axis_switches: Stat::of(metrics.iter().map(|m| m.axis_switches as f64)),
@@ -336,7 +338,7 @@ pub(super) fn aggregate(
         preset_switches: (!adl.is_empty())
             .then(|| Stat::of(metrics.iter().map(|m| m.preset_switches as f64)))
             .flatten(),
-        first_press_s: Stat::of(results.iter().filter_map(|r| {
+        first_press_secs: Stat::of(results.iter().filter_map(|r| {
             r.trace
                 .preset_changes
                 .iter()
@@ -380,11 +382,11 @@ pub(super) fn aggregate(
         ),
     };
     AggregateReport {
-        schema: "softbci.experiment.aggregate.v1",
+        schema: "softbci.experiment.aggregate.v2",
         settings: settings.clone(),
         seeds: seeds.to_vec(),
         success_rate: agg.success_rate.map(|s| s.mean),
-        mean_response_time_s: agg.mean_response_time_s.map(|s| s.mean),
+        mean_response_time_secs: agg.mean_response_time_secs.map(|s| s.mean),
         calibration_cv_balanced_accuracy: agg.imagery_cv_balanced_accuracy.map(|s| s.mean),
         online_imagery_balanced_accuracy: agg.online_imagery_balanced_accuracy.map(|s| s.mean),
         aggregate: agg,
@@ -394,8 +396,8 @@ pub(super) fn aggregate(
             .map(|(r, m)| RunLine {
                 seed: r.seed,
                 success_rate: m.success_rate,
-                mean_response_time_s: m.mean_response_time_s,
-                time_to_first_spray_s: m.time_to_first_spray_s,
+                mean_response_time_secs: m.mean_response_time_secs,
+                time_to_first_spray_secs: m.time_to_first_spray_secs,
                 online_imagery_balanced_accuracy: r
                     .online
                     .and_then(|o| o.imagery_balanced_accuracy),

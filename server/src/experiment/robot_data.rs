@@ -159,7 +159,7 @@ pub fn interpolate(curve: &Polyline, t: f64) -> f64 {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TidyRun {
     /// Row times, s (strictly increasing).
-    pub t_s: Vec<f64>,
+    pub t_secs: Vec<f64>,
     /// Twist command of the two virtual rods, rad.
     pub phi_rad: Vec<[f64; 2]>,
     /// Measured platform pose (x, y), m, where both were measured.
@@ -200,7 +200,7 @@ impl TidyRun {
                 );
             }
             let t = number(f[it], line, "t_s")?;
-            if let Some(&t_prev) = run.t_s.last()
+            if let Some(&t_prev) = run.t_secs.last()
                 && t <= t_prev
             {
                 bail!("line {line}: t_s {t} does not increase (previous {t_prev})");
@@ -226,11 +226,11 @@ impl TidyRun {
                 (Some(x), Some(y)) => Some([x, y]),
                 _ => None,
             };
-            run.t_s.push(t);
+            run.t_secs.push(t);
             run.phi_rad.push(phi_rad);
             run.ee_m.push(ee);
         }
-        if run.t_s.len() < 2 {
+        if run.t_secs.len() < 2 {
             bail!("fewer than two rows");
         }
         Ok(run)
@@ -238,7 +238,7 @@ impl TidyRun {
 
     /// The twist commands as `(t_s, φ)` rows for [`softbci_core::sim::effects::replay_actuation`].
     pub fn rows(&self) -> Vec<(f64, softbci_core::model::Vec2)> {
-        self.t_s
+        self.t_secs
             .iter()
             .zip(&self.phi_rad)
             .map(|(&t, p)| (t, softbci_core::model::Vec2::from(*p)))

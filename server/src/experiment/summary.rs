@@ -300,8 +300,8 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
         let _ = writeln!(
             t,
             "| mean response time [s] | {} | {:.1} |",
-            opt(sp.mean_response_time_s, 1.0, 1),
-            PAPER.bci_mean_response_time_s
+            opt(sp.mean_response_time_secs, 1.0, 1),
+            PAPER.bci_mean_response_time_secs
         );
         let _ = writeln!(t, "| axis switches | {} | – |", r.axis_switches);
         let _ = writeln!(t, "\n## Steps\n");
@@ -318,8 +318,8 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
                 s.setpoint_m[0] * 1e3,
                 s.setpoint_m[1] * 1e3,
                 if s.success { "yes" } else { "no" },
-                opt(s.response_time_s, 1.0, 1),
-                s.time_within_s,
+                opt(s.response_time_secs, 1.0, 1),
+                s.time_within_secs,
                 s.min_distance_m * 1e3,
                 s.rmse_m * 1e3
             );
@@ -332,15 +332,19 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
         let _ = writeln!(
             t,
             "| time to first spray [s] | {} | {:.0} (task done) |",
-            opt(a.time_to_first_spray_s, 1.0, 1),
-            PAPER.adl_done_s
+            opt(a.time_to_first_spray_secs, 1.0, 1),
+            PAPER.adl_done_secs
         );
         let _ = writeln!(
             t,
             "| time to contact [s] | {} | – |",
-            opt(a.time_to_contact_s, 1.0, 1)
+            opt(a.time_to_contact_secs, 1.0, 1)
         );
-        let _ = writeln!(t, "| spray duration [s] | {:.1} | – |", a.spray_duration_s);
+        let _ = writeln!(
+            t,
+            "| spray duration [s] | {:.1} | – |",
+            a.spray_duration_secs
+        );
         let _ = writeln!(t, "| sprays | {} | – |", a.sprays);
         let _ = writeln!(t, "| slips off the cap | {} | – |", a.slips);
         let _ = writeln!(t, "| peak force [N] | {:.2} | – |", a.peak_force_n);
@@ -354,13 +358,13 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
         let _ = writeln!(t, "\n## Stiffness presets used\n");
         let _ = writeln!(t, "| task time [s] | preset | by |");
         let _ = writeln!(t, "| --- | --- | --- |");
-        for (t_s, name, by_jaw) in &r.preset_changes {
+        for (t_secs, name, by_jaw) in &r.preset_changes {
             let by = if *by_jaw {
                 "sustained clench"
             } else {
                 "operator"
             };
-            let _ = writeln!(t, "| {t_s:.1} | {name} | {by} |");
+            let _ = writeln!(t, "| {t_secs:.1} | {name} | {by} |");
         }
     }
     t.push_str(&sweeps_md(&r.misalignment));
@@ -416,14 +420,14 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
         let _ = writeln!(
             t,
             "| mean response time [s] | {} | {:.1} (digitised {:.1}) |",
-            pm(a.mean_response_time_s, 1.0, 1),
-            PAPER.bci_mean_response_time_s,
-            PAPER.digitised_mean_response_time_s
+            pm(a.mean_response_time_secs, 1.0, 1),
+            PAPER.bci_mean_response_time_secs,
+            PAPER.digitised_mean_response_time_secs
         );
         let _ = writeln!(
             t,
             "| mean time within 2 mm [s] | {} | – |",
-            pm(a.mean_time_within_s, 1.0, 1)
+            pm(a.mean_time_within_secs, 1.0, 1)
         );
         let _ = writeln!(t, "| RMSE [mm] | {} | – |", pm(a.rmse_m, 1e3, 2));
     }
@@ -436,13 +440,13 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
         let _ = writeln!(
             t,
             "| time to first spray [s] | {} | {:.0} (task done) |",
-            pm(a.time_to_first_spray_s, 1.0, 1),
-            PAPER.adl_done_s
+            pm(a.time_to_first_spray_secs, 1.0, 1),
+            PAPER.adl_done_secs
         );
         let _ = writeln!(
             t,
             "| spray duration [s] | {} | – |",
-            pm(a.spray_duration_s, 1.0, 1)
+            pm(a.spray_duration_secs, 1.0, 1)
         );
         let _ = writeln!(t, "| peak force [N] | {} | – |", pm(a.peak_force_n, 1.0, 2));
         let _ = writeln!(
@@ -456,11 +460,11 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
             "| preset switches per run | {} | – |",
             pm(a.preset_switches, 1.0, 1)
         );
-        if a.first_press_s.is_some() {
+        if a.first_press_secs.is_some() {
             let _ = writeln!(
                 t,
                 "| switch to `press` at [s] | {} | – |",
-                pm(a.first_press_s, 1.0, 1)
+                pm(a.first_press_secs, 1.0, 1)
             );
         }
     }
@@ -484,7 +488,7 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
                 s.setpoint_m[0] * 1e3,
                 s.setpoint_m[1] * 1e3,
                 s.success_fraction * 100.0,
-                pm(s.response_time_s, 1.0, 1),
+                pm(s.response_time_secs, 1.0, 1),
                 pm(s.min_distance_m, 1e3, 2)
             );
         }
@@ -502,18 +506,18 @@ pub(super) fn headline(settings: &Settings, results: &[RunResult]) -> String {
     let rt = Stat::of(
         results
             .iter()
-            .filter_map(|r| r.setpoint.as_ref().and_then(|s| s.mean_response_time_s)),
+            .filter_map(|r| r.setpoint.as_ref().and_then(|s| s.mean_response_time_secs)),
     );
     let spray = Stat::of(
         results
             .iter()
-            .filter_map(|r| r.adl.and_then(|a| a.time_to_first_spray_s)),
+            .filter_map(|r| r.adl.and_then(|a| a.time_to_first_spray_secs)),
     );
     match settings.adl {
         Some(_) => format!(
             "ADL: time to first spray {} s (paper: done in {:.0} s), {} of {} runs sprayed",
             pm(spray, 1.0, 1),
-            PAPER.adl_done_s,
+            PAPER.adl_done_secs,
             spray.map_or(0, |s| s.n),
             results.len()
         ),
@@ -523,7 +527,7 @@ pub(super) fn headline(settings: &Settings, results: &[RunResult]) -> String {
             pm(sr, 100.0, 1),
             PAPER.bci_success_rate * 100.0,
             pm(rt, 1.0, 1),
-            PAPER.bci_mean_response_time_s
+            PAPER.bci_mean_response_time_secs
         ),
     }
 }

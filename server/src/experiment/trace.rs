@@ -4,7 +4,7 @@ use super::*;
 
 pub(super) fn trace_csv(r: &RunResult) -> String {
     let mut t = String::from(
-        "t_s,ee_x_m,ee_y_m,attractor_x_m,attractor_y_m,goal_x_m,goal_y_m,q_kappa,q_shear,q_axial,phi1_rad,phi2_rad,axis,force_n,spraying\n",
+        "t_secs,ee_x_m,ee_y_m,attractor_x_m,attractor_y_m,goal_x_m,goal_y_m,q_kappa,q_shear,q_axial,phi1_rad,phi2_rad,axis,force_n,spraying\n",
     );
     for s in &r.trace.samples {
         let (gx, gy) = s.goal_m.map_or((String::new(), String::new()), |g| {
@@ -13,7 +13,7 @@ pub(super) fn trace_csv(r: &RunResult) -> String {
         let _ = writeln!(
             t,
             "{:.3},{:.7},{:.7},{:.7},{:.7},{},{},{:.6},{:.6},{:.6},{:.5},{:.5},{},{:.4},{}",
-            s.t_s,
+            s.t_secs,
             s.ee_m[0],
             s.ee_m[1],
             s.attractor_m[0],

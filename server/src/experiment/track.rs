@@ -169,9 +169,9 @@ pub struct TrackReport {
     /// Control rate (attractor mode) or mean row rate (actuation), Hz.
     pub rate_hz: f64,
     /// First and last sample time, s.
-    pub t_start_s: f64,
+    pub t_start_secs: f64,
     /// Last sample time, s.
-    pub t_end_s: f64,
+    pub t_end_secs: f64,
     /// Samples in the trace.
     pub samples: usize,
     /// RMS distance to the file's measured end effector (None if it has none).
@@ -257,7 +257,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 / tail.len().max(1) as f64;
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v1",
+                    schema: "softbci.track.v2",
                     mode: "attractor",
                     input: path.display().to_string(),
                     followed: Some(stem),
@@ -266,8 +266,8 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     end_effector,
                     gains: Some(args.gains),
                     rate_hz: rate,
-                    t_start_s: samples.first().map_or(0.0, |s| s.t_secs),
-                    t_end_s: samples.last().map_or(0.0, |s| s.t_secs),
+                    t_start_secs: samples.first().map_or(0.0, |s| s.t_secs),
+                    t_end_secs: samples.last().map_or(0.0, |s| s.t_secs),
                     samples: samples.len(),
                     rms,
                     final_attractor_error_mm: Some(final_err * 1e3),
@@ -287,11 +287,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     dy.push(s.ee.y_m - m[1]);
                 }
             }
-            let t0 = run.t_s[0];
-            let t1 = run.t_s[run.t_s.len() - 1];
+            let t0 = run.t_secs[0];
+            let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v1",
+                    schema: "softbci.track.v2",
                     mode: "actuation",
                     input: path.display().to_string(),
                     followed: None,
@@ -299,9 +299,9 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     effects,
                     end_effector,
                     gains: None,
-                    rate_hz: (run.t_s.len() - 1) as f64 / (t1 - t0),
-                    t_start_s: t0,
-                    t_end_s: t1,
+                    rate_hz: (run.t_secs.len() - 1) as f64 / (t1 - t0),
+                    t_start_secs: t0,
+                    t_end_secs: t1,
                     samples: samples.len(),
                     rms: RmsError::of(&dx, &dy),
                     final_attractor_error_mm: None,
@@ -353,7 +353,7 @@ fn figure_trace(run: &TrackRun) -> Trace {
             .samples
             .iter()
             .map(|s| TraceSample {
-                t_s: s.t_secs,
+                t_secs: s.t_secs,
                 ee_m: [s.ee.x_m, s.ee.y_m],
                 attractor_m: s.attractor_m.map_or([s.ee.x_m, s.ee.y_m], |a| [a[0], a[1]]),
                 goal_m: None,
@@ -486,7 +486,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             "track {}: {} samples over {:.1} s, {} plant; RMS distance to the measured end effector {:.2} mm (x {:.2}, y {:.2}; {} samples)",
             r.mode,
             r.samples,
-            r.t_end_s - r.t_start_s,
+            r.t_end_secs - r.t_start_secs,
             r.plant,
             e.distance_mm,
             e.x_mm,
@@ -497,7 +497,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             "track {}: {} samples over {:.1} s, {} plant; the file has no measured end effector",
             r.mode,
             r.samples,
-            r.t_end_s - r.t_start_s,
+            r.t_end_secs - r.t_start_secs,
             r.plant
         ),
     }
@@ -552,13 +552,16 @@ mod tests {
         );
         assert!(e.contains("mocap.dropout_probability"), "{e}");
         let ok = parse_plant(
-            "[servo]\ndead_time_secs = 0.15\nmax_speed_rad_s = 5.7\nticks_per_rev = 4096\n\
+            "[servo]\ndead_time_secs = 0.15\nmax_speed_rad_per_s = 5.7\nticks_per_rev = 4096\n\
              [backlash]\nplay_rad = [0.05, 0.05]\n[mocap]\nnoise_sd_m = 1e-4\n",
         )
         .unwrap();
         assert_eq!(ok.servo.unwrap().ticks_per_rev, Some(4096));
         assert_eq!(ok.mocap.unwrap().rate_hz, 200.0);
         assert!(parse_plant("").unwrap().is_nominal());
+        // The speed limit's name before it said `_per_s` still reads, to the same value.
+        let old = parse_plant("[servo]\nmax_speed_rad_s = 5.7\n").unwrap();
+        assert_eq!(old.servo.unwrap().max_speed_rad_per_s, Some(5.7));
     }
 
     #[test]
@@ -585,9 +588,9 @@ mod tests {
         ));
         let run = simulate(&a).unwrap();
         let tidy = TidyRun::read(&file).unwrap();
-        assert_eq!(run.samples.len(), tidy.t_s.len());
-        assert_eq!(run.report.t_end_s, *tidy.t_s.last().unwrap());
-        assert!((run.samples.last().unwrap().t_secs - run.report.t_end_s).abs() < 1e-9);
+        assert_eq!(run.samples.len(), tidy.t_secs.len());
+        assert_eq!(run.report.t_end_secs, *tidy.t_secs.last().unwrap());
+        assert!((run.samples.last().unwrap().t_secs - run.report.t_end_secs).abs() < 1e-9);
         assert!(
             run.samples
                 .iter()
@@ -602,7 +605,7 @@ mod tests {
         let files = write_outputs(&dir, &run, true).unwrap();
         let csv = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
         assert!(csv.starts_with("t_secs,ee_x_m,ee_y_m,"));
-        assert_eq!(csv.lines().count(), tidy.t_s.len() + 1);
+        assert_eq!(csv.lines().count(), tidy.t_secs.len() + 1);
         assert!(files.iter().any(|f| f.ends_with("fig_track.png")));
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap())
@@ -622,9 +625,9 @@ mod tests {
         assert_eq!(run.report.followed, Some("setpoint"));
         // Nine setpoints of about 60 s (the file ends at 542.3 s).
         assert!(
-            run.report.t_end_s > 539.0 && run.report.t_end_s < 545.0,
+            run.report.t_end_secs > 539.0 && run.report.t_end_secs < 545.0,
             "{}",
-            run.report.t_end_s
+            run.report.t_end_secs
         );
         // The nominal plant is the controller's model: it settles on the last setpoint.
         assert!(run.report.final_attractor_error_mm.unwrap() < 0.5);

@@ -58,7 +58,7 @@ impl Built {
         };
         row("kind", r.kind.clone());
         row("started (UTC)", r.started_utc.clone());
-        row("length", format!("{:.1} s", r.duration_s));
+        row("length", format!("{:.1} s", r.duration_secs));
         row("EEG samples", r.eeg_samples.to_string());
         if !r.cues.is_empty() {
             row(
@@ -144,23 +144,23 @@ fn control_html(h: &mut String, c: &ControlSection) {
         let _ = write!(
             h,
             "<tr><th>steps reached within {:.0} mm</th><td data-metric=\"steps_reached\">{reached} of {n} ({} %)</td></tr>\
-             <tr><th>mean response time</th><td data-metric=\"mean_response_time_s\">{} s</td></tr>\
+             <tr><th>mean response time</th><td data-metric=\"mean_response_time_secs\">{} s</td></tr>\
              <tr><th>mean time within</th><td>{} s</td></tr><tr><th>RMSE</th><td>{} mm</td></tr>",
             SUCCESS_RADIUS_M * 1e3,
             num(m.success_rate, 100.0, 1),
-            num(m.mean_response_time_s, 1.0, 1),
-            num(m.mean_time_within_s, 1.0, 1),
+            num(m.mean_response_time_secs, 1.0, 1),
+            num(m.mean_time_within_secs, 1.0, 1),
             num(m.rmse_m, 1e3, 2),
         );
     }
     if let Some(a) = &m.adl {
         let _ = write!(
             h,
-            "<tr><th>time to first spray</th><td data-metric=\"time_to_first_spray_s\">{} s</td></tr>\
+            "<tr><th>time to first spray</th><td data-metric=\"time_to_first_spray_secs\">{} s</td></tr>\
              <tr><th>spray duration</th><td>{:.1} s ({} sprays)</td></tr>\
              <tr><th>peak force</th><td>{:.2} N</td></tr><tr><th>slips</th><td>{}</td></tr>",
-            num(a.time_to_first_spray_s, 1.0, 1),
-            a.spray_duration_s,
+            num(a.time_to_first_spray_secs, 1.0, 1),
+            a.spray_duration_secs,
             a.sprays,
             a.peak_force_n,
             a.slips
@@ -197,8 +197,8 @@ fn control_html(h: &mut String, c: &ControlSection) {
                 s.setpoint_m[0] * 1e3,
                 s.setpoint_m[1] * 1e3,
                 if s.success { "yes" } else { "no" },
-                num(s.response_time_s, 1.0, 1),
-                s.time_within_s,
+                num(s.response_time_secs, 1.0, 1),
+                s.time_within_secs,
                 num(Some(s.rmse_m), 1e3, 2),
                 num(Some(s.min_distance_m), 1e3, 2),
             );

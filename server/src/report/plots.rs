@@ -102,7 +102,7 @@ impl Plot for FigRef<'_> {
                     .trace
                     .samples
                     .iter()
-                    .map(|p| (p.t_s, if p.axis == Axis::X { 0.0 } else { 1.0 }))
+                    .map(|p| (p.t_secs, if p.axis == Axis::X { 0.0 } else { 1.0 }))
                     .collect();
                 let labels = |f: fn(&(f64, f64, f64)) -> f64| {
                     s.labels.iter().map(|l| (l.0, f(l))).collect::<Vec<_>>()

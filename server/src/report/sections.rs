@@ -43,7 +43,7 @@ pub(super) fn control(manifest: &Manifest, journal: &Journal) -> (ControlSection
                     continue;
                 };
                 trace.samples.push(TraceSample {
-                    t_s: s.t_secs - t0,
+                    t_secs: s.t_secs - t0,
                     ee_m: [ee[0], ee[1]],
                     attractor_m: s.attractor_m,
                     goal_m: s.goal_m,
@@ -84,11 +84,11 @@ pub(super) fn control(manifest: &Manifest, journal: &Journal) -> (ControlSection
                     let p = &detail["setpoint_m"];
                     if let (Some(x), Some(y)) = (p[0].as_f64(), p[1].as_f64()) {
                         steps.push(([x, y], t_secs - t0));
-                        trace.step_starts_s.push(t_secs - t0);
+                        trace.step_starts_secs.push(t_secs - t0);
                     }
                 }
                 "axis_changed" if detail["by_jaw"] == true => {
-                    trace.axis_switches_s.push(t_secs - t0);
+                    trace.axis_switches_secs.push(t_secs - t0);
                 }
                 "preset_changed" => trace.preset_changes.push((
                     t_secs - t0,
@@ -179,19 +179,19 @@ pub(super) fn control(manifest: &Manifest, journal: &Journal) -> (ControlSection
     (section, series)
 }
 
-/// One point per `bin_s` of time (points in time order): `reduce` of the bin's values, at the
+/// One point per `bin_secs` of time (points in time order): `reduce` of the bin's values, at the
 /// bin's centre.
-fn per_bin(points: &[(f64, f64)], bin_s: f64, reduce: fn(&[f64]) -> f64) -> Vec<(f64, f64)> {
+fn per_bin(points: &[(f64, f64)], bin_secs: f64, reduce: fn(&[f64]) -> f64) -> Vec<(f64, f64)> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < points.len() {
-        let bin = (points[i].0 / bin_s).floor();
+        let bin = (points[i].0 / bin_secs).floor();
         let j = i + points[i..]
             .iter()
-            .take_while(|p| (p.0 / bin_s).floor() == bin)
+            .take_while(|p| (p.0 / bin_secs).floor() == bin)
             .count();
         let values: Vec<f64> = points[i..j].iter().map(|p| p.1).collect();
-        out.push(((bin + 0.5) * bin_s, reduce(&values)));
+        out.push(((bin + 0.5) * bin_secs, reduce(&values)));
         i = j;
     }
     out

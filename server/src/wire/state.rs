@@ -293,7 +293,7 @@ pub struct SetpointMsg {
     /// Fraction of steps reached within the radius.
     pub success_rate: f64,
     /// Mean response time of the successful steps, s.
-    pub mean_response_time_s: Option<f64>,
+    pub mean_response_time_secs: Option<f64>,
     /// Per step: reached, response time (s).
     pub steps: Vec<(bool, Option<f64>)>,
 }
@@ -392,9 +392,9 @@ pub struct AdlMsg {
     /// The valve is open now.
     pub spraying: bool,
     /// Time from the task start to the first spray, s.
-    pub time_to_first_spray_s: Option<f64>,
+    pub time_to_first_spray_secs: Option<f64>,
     /// Total spraying time, s.
-    pub spray_duration_s: f64,
+    pub spray_duration_secs: f64,
     /// Valve openings.
     pub sprays: u32,
     /// Largest normal force, N.
@@ -525,11 +525,11 @@ impl StateFrame {
             }),
             setpoint: s.setpoint_report.as_ref().map(|r| SetpointMsg {
                 success_rate: r.success_rate,
-                mean_response_time_s: r.mean_response_time_s,
+                mean_response_time_secs: r.mean_response_time_secs,
                 steps: r
                     .steps
                     .iter()
-                    .map(|st| (st.success, st.response_time_s))
+                    .map(|st| (st.success, st.response_time_secs))
                     .collect(),
             }),
         }

@@ -166,7 +166,7 @@ async fn a_live_adl_session_simulates_the_button_and_measures_the_spray() {
             state.changed().await.unwrap();
             let f = state.borrow().clone();
             let adl = f.adl.clone().expect("an ADL session shows its button");
-            if let Some(t) = adl.time_to_first_spray_s {
+            if let Some(t) = adl.time_to_first_spray_secs {
                 return (t, adl);
             }
         }
@@ -192,6 +192,8 @@ async fn a_live_adl_session_simulates_the_button_and_measures_the_spray() {
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
         .find(|v| v["type"] == "adl_report")
         .expect("an adl_report line");
-    let recorded = report["report"]["time_to_first_spray_s"].as_f64().unwrap();
+    let recorded = report["report"]["time_to_first_spray_secs"]
+        .as_f64()
+        .unwrap();
     assert!((recorded - t_first).abs() < 1e-9, "{report}");
 }

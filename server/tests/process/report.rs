@@ -170,10 +170,10 @@ fn report_writes_the_page_figures_and_metrics_and_refuses_bad_input() {
         let got = v.as_f64().unwrap();
         assert!((got - want).abs() < tol, "{got} vs {want}");
     };
-    near(&m["mean_response_time_s"], 3.1, 1e-9);
+    near(&m["mean_response_time_secs"], 3.1, 1e-9);
     // Step 0 within from 3.1 s to its end at 10 s; step 1 never: mean 3.45 s.
-    near(&m["setpoint"]["steps"][0]["time_within_s"], 6.9, 1e-9);
-    near(&m["mean_time_within_s"], 3.45, 1e-9);
+    near(&m["setpoint"]["steps"][0]["time_within_secs"], 6.9, 1e-9);
+    near(&m["mean_time_within_secs"], 3.45, 1e-9);
     near(&m["setpoint"]["steps"][1]["min_distance_m"], 0.01, 1e-12);
     near(&r["control"]["latency_ms"]["median"], 30.0, 1e-6);
     near(&r["control"]["command_interval_ms"]["max"], 20.0, 1e-6);

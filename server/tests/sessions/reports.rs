@@ -93,7 +93,7 @@ async fn a_control_session_report_states_the_metrics_of_its_journal() {
     );
     let sp = m.setpoint.as_ref().unwrap();
     for (step, hand) in sp.steps.iter().zip(&reached) {
-        match (step.response_time_s, hand) {
+        match (step.response_time_secs, hand) {
             (Some(a), Some(b)) => assert!((a - b).abs() < 1e-6, "step {}: {a} vs {b}", step.index),
             (a, b) => assert_eq!(a.is_some(), b.is_some(), "step {}", step.index),
         }
@@ -180,17 +180,17 @@ async fn a_control_session_report_states_the_metrics_of_its_journal() {
     assert!(built.report.complete, "{:?}", built.report.notes);
     let m = &built.report.control.as_ref().unwrap().metrics;
     assert_eq!(
-        m.time_to_first_spray_s,
-        recorded["report"]["time_to_first_spray_s"].as_f64()
+        m.time_to_first_spray_secs,
+        recorded["report"]["time_to_first_spray_secs"].as_f64()
     );
     assert_eq!(
-        m.spray_duration_s,
-        recorded["report"]["spray_duration_s"].as_f64()
+        m.spray_duration_secs,
+        recorded["report"]["spray_duration_secs"].as_f64()
     );
     assert!(m.setpoint.is_none());
     let (s, _, page) = get_page(&rig, &format!("/api/sessions/{adl}/report")).await;
     assert_eq!(s, StatusCode::OK);
-    assert!(page.contains("data-metric=\"time_to_first_spray_s\""));
+    assert!(page.contains("data-metric=\"time_to_first_spray_secs\""));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

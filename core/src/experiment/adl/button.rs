@@ -61,8 +61,8 @@ impl PushButton {
         &self.config
     }
 
-    /// Contact at end-effector position `p_m` moving at `v_m_s` (base frame).
-    pub fn contact(&self, p_m: &Vec2, v_m_s: &Vec2) -> Contact {
+    /// Contact at end-effector position `p_m` moving at `v_m_per_s` (base frame).
+    pub fn contact(&self, p_m: &Vec2, v_m_per_s: &Vec2) -> Contact {
         let c = &self.config;
         let (depth, offset) = c.local(p_m);
         if let Some(side) = self.beside {
@@ -88,8 +88,8 @@ impl PushButton {
                 ..Contact::default()
             };
         }
-        let v_n = v_m_s.dot(&c.normal());
-        let v_t = v_m_s.dot(&c.tangent());
+        let v_n = v_m_per_s.dot(&c.normal());
+        let v_t = v_m_per_s.dot(&c.tangent());
         let fade = (depth / DAMPING_FADE_M).min(1.0);
         let normal = (w * (c.elastic_force_n(depth) + c.damping_ns_per_m * v_n * fade)).max(0.0);
         let limit = c.friction * normal;
@@ -115,14 +115,14 @@ impl PushButton {
     }
 
     /// Force the button exerts on the end effector, base frame, N.
-    pub fn force_n(&self, p_m: &Vec2, v_m_s: &Vec2) -> Vec2 {
-        let k = self.contact(p_m, v_m_s);
+    pub fn force_n(&self, p_m: &Vec2, v_m_per_s: &Vec2) -> Vec2 {
+        let k = self.contact(p_m, v_m_per_s);
         self.config.tangent() * (k.friction_n + k.wall_n) - self.config.normal() * k.normal_n
     }
 
     /// Moves the friction anchor after a plant step (slip past the Coulomb limit, release when
     /// contact is lost). Call once per plant step with the end-effector state at its end.
-    pub fn after_step(&mut self, p_m: &Vec2, v_m_s: &Vec2) {
+    pub fn after_step(&mut self, p_m: &Vec2, v_m_per_s: &Vec2) {
         let (depth, offset) = self.config.local(p_m);
         if depth <= 0.0 {
             self.beside = None;
@@ -138,7 +138,7 @@ impl PushButton {
             self.anchor_m = None;
             return;
         }
-        let k = self.contact(p_m, v_m_s);
+        let k = self.contact(p_m, v_m_per_s);
         if !k.touching() {
             self.anchor_m = None;
             return;

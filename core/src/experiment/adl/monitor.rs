@@ -7,15 +7,15 @@ use super::*;
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct AdlReport {
     /// Time from the task start to the first spray, s (None: it never sprayed).
-    pub time_to_first_spray_s: Option<f64>,
+    pub time_to_first_spray_secs: Option<f64>,
     /// Total time spraying, s.
-    pub spray_duration_s: f64,
+    pub spray_duration_secs: f64,
     /// Separate spray bursts (valve openings).
     pub sprays: u32,
     /// Time from the task start to the first touch of the cap, s.
-    pub time_to_contact_s: Option<f64>,
+    pub time_to_contact_secs: Option<f64>,
     /// Total time in contact, s.
-    pub contact_duration_s: f64,
+    pub contact_duration_secs: f64,
     /// Largest normal force, N (sampled at the monitor's rate).
     pub peak_force_n: f64,
     /// Deepest nozzle depression, m.
@@ -26,7 +26,7 @@ pub struct AdlReport {
     /// misalignment of the command that the compliant direction tolerated.
     pub max_attractor_offset_spraying_m: f64,
     /// Time covered by samples, s.
-    pub duration_s: f64,
+    pub duration_secs: f64,
     /// Times the end effector slid off the cap (ended up beside the nozzle).
     #[cfg_attr(feature = "serde", serde(default))]
     pub slips: u32,
@@ -49,16 +49,16 @@ impl AdlMonitor {
             t0_secs,
             last: None,
             report: AdlReport {
-                time_to_first_spray_s: None,
-                spray_duration_s: 0.0,
+                time_to_first_spray_secs: None,
+                spray_duration_secs: 0.0,
                 sprays: 0,
-                time_to_contact_s: None,
-                contact_duration_s: 0.0,
+                time_to_contact_secs: None,
+                contact_duration_secs: 0.0,
                 peak_force_n: 0.0,
                 max_depth_m: 0.0,
                 max_ee_offset_spraying_m: 0.0,
                 max_attractor_offset_spraying_m: 0.0,
-                duration_s: 0.0,
+                duration_secs: 0.0,
                 slips: 0,
             },
         }
@@ -73,12 +73,12 @@ impl AdlMonitor {
         let rel = t_secs - self.t0_secs;
         if let Some((t_last, was_spraying, was_touching)) = self.last {
             let dt = (t_secs - t_last).max(0.0);
-            r.duration_s += dt;
+            r.duration_secs += dt;
             if was_spraying {
-                r.spray_duration_s += dt;
+                r.spray_duration_secs += dt;
             }
             if was_touching {
-                r.contact_duration_s += dt;
+                r.contact_duration_secs += dt;
             }
             if spraying && !was_spraying {
                 r.sprays += 1;
@@ -86,11 +86,11 @@ impl AdlMonitor {
         } else if spraying {
             r.sprays += 1;
         }
-        if spraying && r.time_to_first_spray_s.is_none() {
-            r.time_to_first_spray_s = Some(rel);
+        if spraying && r.time_to_first_spray_secs.is_none() {
+            r.time_to_first_spray_secs = Some(rel);
         }
-        if touching && r.time_to_contact_s.is_none() {
-            r.time_to_contact_s = Some(rel);
+        if touching && r.time_to_contact_secs.is_none() {
+            r.time_to_contact_secs = Some(rel);
         }
         r.peak_force_n = r.peak_force_n.max(contact.normal_n);
         if touching {

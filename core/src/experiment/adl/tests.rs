@@ -122,17 +122,20 @@ fn the_monitor_times_sprays_and_contact() {
     }
     let r = m.report();
     assert!(
-        (r.time_to_first_spray_s.unwrap() - 3.0).abs() < 0.011,
+        (r.time_to_first_spray_secs.unwrap() - 3.0).abs() < 0.011,
         "{r:?}"
     );
-    assert!((r.time_to_contact_s.unwrap() - 1.0).abs() < 0.011, "{r:?}");
-    assert!((r.spray_duration_s - 2.0).abs() < 0.011, "{r:?}");
-    assert!((r.contact_duration_s - 4.0).abs() < 0.011, "{r:?}");
+    assert!(
+        (r.time_to_contact_secs.unwrap() - 1.0).abs() < 0.011,
+        "{r:?}"
+    );
+    assert!((r.spray_duration_secs - 2.0).abs() < 0.011, "{r:?}");
+    assert!((r.contact_duration_secs - 4.0).abs() < 0.011, "{r:?}");
     assert_eq!(r.sprays, 1);
     assert!((r.peak_force_n - 1.2).abs() < 1e-9);
     assert!((r.max_ee_offset_spraying_m - 0.001).abs() < 1e-12);
     assert!((r.max_attractor_offset_spraying_m - 0.002).abs() < 1e-12);
-    assert!((r.duration_s - 6.0).abs() < 1e-9);
+    assert!((r.duration_secs - 6.0).abs() < 1e-9);
 }
 
 #[test]

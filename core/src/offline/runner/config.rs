@@ -138,7 +138,7 @@ pub struct RunConfig {
 pub struct PretrainedDecoder {
     /// The decoder.
     pub decoder: TrainedDecoder,
-    /// Its cross-validated accuracies (`duration_s` = 0: no time passes in the run).
+    /// Its cross-validated accuracies (`duration_secs` = 0: no time passes in the run).
     pub summary: CalibrationSummary,
 }
 

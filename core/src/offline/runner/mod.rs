@@ -79,7 +79,7 @@ pub fn run(config: &RunConfig, progress: &mut dyn FnMut(Progress)) -> Result<Run
         ));
     } else if config.world.level == ParticipantLevel::Signal {
         let (decoder, summary) = calibrate(&mut engine, &mut world, config, dt, progress)?;
-        t = summary.duration_s;
+        t = summary.duration_secs;
         handle(
             &mut engine,
             t,
@@ -249,9 +249,9 @@ fn collect_events(out: &[Output], t0: f64, trace: &mut Trace) -> usize {
     for o in out {
         if let Output::Marker(m) = o {
             match m.kind {
-                MarkerKind::StepStarted { .. } => trace.step_starts_s.push(m.t_secs - t0),
+                MarkerKind::StepStarted { .. } => trace.step_starts_secs.push(m.t_secs - t0),
                 MarkerKind::AxisChanged { by_jaw: true, .. } => {
-                    trace.axis_switches_s.push(m.t_secs - t0);
+                    trace.axis_switches_secs.push(m.t_secs - t0);
                     switches += 1;
                 }
                 MarkerKind::PresetChanged {
@@ -269,7 +269,7 @@ fn collect_events(out: &[Output], t0: f64, trace: &mut Trace) -> usize {
 fn sample(
     engine: &Engine,
     world: &SimWorld,
-    t_s: f64,
+    t_secs: f64,
     force_n: f64,
     spraying: bool,
 ) -> TraceSample {
@@ -278,7 +278,7 @@ fn sample(
     let q = world.state().q;
     let phi = world.applied_phi();
     TraceSample {
-        t_s,
+        t_secs,
         ee_m: [pose.x_m, pose.y_m],
         attractor_m: view.attractor_m,
         goal_m: view.goal_m,

@@ -31,7 +31,7 @@ pub struct Progress {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TraceSample {
     /// Time since the task started, s.
-    pub t_s: f64,
+    pub t_secs: f64,
     /// End-effector position, base frame, m.
     pub ee_m: [f64; 2],
     /// Attractor, m.
@@ -57,9 +57,9 @@ pub struct Trace {
     /// Samples.
     pub samples: Vec<TraceSample>,
     /// Step start times (task-relative), s.
-    pub step_starts_s: Vec<f64>,
+    pub step_starts_secs: Vec<f64>,
     /// Axis switches by jaw clench (task-relative), s.
-    pub axis_switches_s: Vec<f64>,
+    pub axis_switches_secs: Vec<f64>,
     /// Impedance preset switches (task-relative time, s; preset name; by jaw clench).
     #[cfg_attr(feature = "serde", serde(default))]
     pub preset_changes: Vec<(f64, String, bool)>,
@@ -74,13 +74,13 @@ pub struct CalibrationSummary {
     /// Jaw trial-wise CV balanced accuracy over windows.
     pub jaw_cv_balanced_accuracy: f64,
     /// Virtual time the calibration took, s.
-    pub duration_s: f64,
+    pub duration_secs: f64,
 }
 
 impl CalibrationSummary {
     /// The trial-wise CV balanced accuracies over windows of `report` (NaN for a classifier
     /// that was not trained).
-    pub fn of(report: &crate::decode::TrainingReport, duration_s: f64) -> Self {
+    pub fn of(report: &crate::decode::TrainingReport, duration_secs: f64) -> Self {
         let cv = |r: &Option<crate::decode::ClassifierReport>| {
             r.as_ref().map_or(f64::NAN, |r| {
                 r.trialwise_cv.window_metrics.balanced_accuracy
@@ -89,7 +89,7 @@ impl CalibrationSummary {
         Self {
             imagery_cv_balanced_accuracy: cv(&report.imagery),
             jaw_cv_balanced_accuracy: cv(&report.jaw),
-            duration_s,
+            duration_secs,
         }
     }
 }

@@ -31,11 +31,11 @@ pub struct MisalignmentSweep {
 }
 
 /// Attractor speed of the scripted sweep: the BCI's top speed, 0.2 mm per label at 17.86 Hz, m/s.
-pub const SWEEP_SPEED_M_S: f64 = 2e-4 * 125.0 / 7.0;
+pub const SWEEP_SPEED_M_PER_S: f64 = 2e-4 * 125.0 / 7.0;
 
 /// Presses the button with a scripted attractor (no participant) and then slides the attractor
 /// along the cap by each offset in turn: down the nozzle axis to the task's goal, hold 2 s, move
-/// sideways by the offset at [`SWEEP_SPEED_M_S`], hold 3 s, and check whether it still sprays. The
+/// sideways by the offset at [`SWEEP_SPEED_M_PER_S`], hold 3 s, and check whether it still sprays. The
 /// workspace clamp is off so the scripted path is followed exactly; everything else is as in
 /// `engine`/`world` (the participant is ignored).
 ///
@@ -94,7 +94,7 @@ pub fn misalignment_sweep(
                     }
                     hold_ticks -= 1;
                 } else {
-                    let step = (SWEEP_SPEED_M_S * dt).min(d.norm());
+                    let step = (SWEEP_SPEED_M_PER_S * dt).min(d.norm());
                     target += d * (step / d.norm());
                 }
                 k += 1;
