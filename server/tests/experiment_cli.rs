@@ -237,20 +237,32 @@ fn participant_stiffness_switches_presets_by_clenching_and_the_report_says_when(
     assert!(String::from_utf8_lossy(&status.stderr).contains("contradict"));
 }
 
-/// On the fitted plant (integral action on, as the task needs there) the participant presses
-/// with `press` and releases to `free` while still pressed: the release must not drag the end
-/// effector off the cap (seed 1 slid off at the release, 20.7 s of spraying, while the integral
-/// shift grown at 50 N/m along the cap was kept instead of its force).
+/// On a mismatched plant (the stop-23 fit: rods 19 % softer, 0.9 % longer, 0.17 rad backlash,
+/// a slow servo; integral action on, as the task needs there) the participant presses with
+/// `press` and releases to `free` while still pressed: the release must not drag the end effector
+/// off the cap (seed 1 slid off at the release, 20.7 s of spraying, while the integral shift grown
+/// at 50 N/m along the cap was kept instead of its force).
 #[test]
-fn on_the_fitted_plant_releasing_to_free_keeps_the_end_effector_on_the_cap() {
+fn on_a_mismatched_plant_releasing_to_free_keeps_the_end_effector_on_the_cap() {
     let out = out_dir("adl-participant-fitted");
+    std::fs::create_dir_all(&out).unwrap();
+    let plant = out.join("plant.toml");
+    std::fs::write(
+        &plant,
+        "[mismatch]\nstiffness_scale = [0.8106431181261041, 0.8106431181261041]\n\
+         sigma_a_eq_offset = [0.009148550549911677, 0.009148550549911677]\n\
+         [backlash]\nplay_rad = [0.1665631459994953, 0.1665631459994953]\n\
+         [servo]\ntime_constant_secs = 0.02\ndead_time_secs = 0.21246117974981074\n\
+         max_speed_rad_per_s = 8.353002260095897\nticks_per_rev = 4096\nstep_secs = 0.002\n",
+    )
+    .unwrap();
     let v = experiment(
         &[
             "adl",
             "--stiffness",
             "participant",
             "--plant",
-            "fitted",
+            plant.to_str().unwrap(),
             "--integral-gain",
             "1",
             "--integral-max-mm",

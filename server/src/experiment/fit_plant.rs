@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use serde::Serialize;
+use softbci_core::control::ImpedanceGains;
 use softbci_core::model::HsaParams;
 use softbci_core::sim::effects::{EffectPlant, PlantEffects, replay_actuation};
 use softbci_core::sim::mismatch::ParamMismatch;
@@ -17,7 +18,7 @@ use softbci_core::sim::plant::PlantConfig;
 use softbci_core::sim::servo::{BacklashConfig, DYNAMIXEL_TICKS_PER_REV, ServoConfig};
 
 use super::ExperimentArgs;
-use super::robot_data::TidyRun;
+use super::robot_data::{LongCurves, TidyRun};
 
 /// A fitted parameter: name (as in the plant file), lower and upper bound, start.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -33,7 +34,7 @@ pub struct Bound {
 }
 
 /// The fitted parameters and their bounds.
-pub const BOUNDS: [Bound; 5] = [
+pub const BOUNDS: [Bound; N_FITTED] = [
     Bound {
         key: "servo.dead_time_secs",
         lo: 0.0,
@@ -64,11 +65,26 @@ pub const BOUNDS: [Bound; 5] = [
         hi: 0.03,
         start: 0.0,
     },
+    Bound {
+        key: "mismatch.elongation_scale",
+        lo: 0.85,
+        hi: 1.15,
+        start: 1.0,
+    },
+    Bound {
+        key: "mismatch.sigma_sh_eq_offset",
+        lo: -0.03,
+        hi: 0.03,
+        start: 0.0,
+    },
 ];
+
+/// How many parameters the fit moves.
+pub const N_FITTED: usize = 7;
 
 /// The plant of a parameter vector (same order as [`BOUNDS`]; both rods alike; servo with
 /// 4096-tick goals and a 20 ms position loop).
-pub fn effects_of(x: &[f64; 5]) -> PlantEffects {
+pub fn effects_of(x: &[f64; N_FITTED]) -> PlantEffects {
     PlantEffects {
         servo: Some(ServoConfig {
             dead_time_secs: x[0],
@@ -83,6 +99,8 @@ pub fn effects_of(x: &[f64; 5]) -> PlantEffects {
         mismatch: Some(ParamMismatch {
             stiffness_scale: [x[3], x[3]],
             sigma_a_eq_offset: [x[4], x[4]],
+            elongation_scale: [x[5], x[5]],
+            sigma_sh_eq_offset: [x[6], x[6]],
             ..ParamMismatch::default()
         }),
         mocap: None,
@@ -109,6 +127,28 @@ pub fn replay_rms_m(run: &TidyRun, effects: &PlantEffects) -> anyhow::Result<f64
         bail!("the run has no measured pose");
     }
     Ok((sum / n as f64).sqrt())
+}
+
+/// RMS distance (m) between the measured end effector of a BMI-study run and the plant
+/// `effects` (with the end-effector attachment) following the run's attractor from rest under
+/// the isotropic BCI gains, as `softbci experiment track --attractor … --gains isotropic`.
+///
+/// # Errors
+/// A failed simulation, or a file without a measured end effector.
+pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow::Result<f64> {
+    let params = HsaParams::fpu_with_end_effector();
+    let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
+    let (_, rms) = super::track::follow_attractor(
+        curves,
+        &mut plant,
+        params,
+        ImpedanceGains::paper_bci(),
+        50.0,
+    )?;
+    let Some(rms) = rms else {
+        bail!("the run has no measured end effector");
+    };
+    Ok(rms.distance_mm * 1e-3)
 }
 
 /// Minimises `f` over `[lo, hi]` by golden-section search with `evals` evaluations; returns the
@@ -179,24 +219,27 @@ pub struct PlantFit {
 /// A failed replay.
 pub fn fit(
     train: &[&TidyRun],
+    closed_loop: Option<&LongCurves>,
     sweeps: usize,
     evals: usize,
-) -> anyhow::Result<([f64; 5], PlantFit)> {
-    let mut count = 0usize;
-    let mut objective = |x: &[f64; 5]| -> anyhow::Result<f64> {
-        count += 1;
-        let e = effects_of(x);
+) -> anyhow::Result<([f64; N_FITTED], PlantFit)> {
+    let runs = train.len() + usize::from(closed_loop.is_some());
+    let mean_rms = |e: &PlantEffects| -> anyhow::Result<f64> {
         let mut s = 0.0;
         for r in train {
-            s += replay_rms_m(r, &e)?;
+            s += replay_rms_m(r, e)?;
         }
-        Ok(s / train.len().max(1) as f64)
+        if let Some(c) = closed_loop {
+            s += closed_loop_rms_m(c, e)?;
+        }
+        Ok(s / runs.max(1) as f64)
     };
-    let mut nominal_sum = 0.0;
-    for r in train {
-        nominal_sum += replay_rms_m(r, &PlantEffects::default())?;
-    }
-    let nominal = nominal_sum / train.len().max(1) as f64;
+    let mut count = 0usize;
+    let mut objective = |x: &[f64; N_FITTED]| -> anyhow::Result<f64> {
+        count += 1;
+        mean_rms(&effects_of(x))
+    };
+    let nominal = mean_rms(&PlantEffects::default())?;
     let mut x = BOUNDS.map(|b| b.start);
     let mut fx = objective(&x)?;
     for _ in 0..sweeps {
@@ -300,7 +343,20 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         .filter(|(id, _)| *id != t.holdout)
         .map(|(_, r)| r)
         .collect();
-    let (x, fit_report) = fit(&train, t.fit_sweeps, 8)?;
+    let closed_loop = match t.fit_closed_loop.as_str() {
+        "none" => None,
+        path => Some((
+            path.to_string(),
+            LongCurves::read(Path::new(path))
+                .with_context(|| format!("--fit-closed-loop {path}"))?,
+        )),
+    };
+    let (x, fit_report) = fit(
+        &train,
+        closed_loop.as_ref().map(|(_, c)| c),
+        t.fit_sweeps,
+        8,
+    )?;
     let effects = effects_of(&x);
     let mut per_run = Vec::new();
     for (id, r) in &runs {
@@ -311,12 +367,23 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             fitted_rms_mm: replay_rms_m(r, &effects)? * 1e3,
         });
     }
+    if let Some((path, c)) = &closed_loop {
+        per_run.push(RunFit {
+            run: format!("{path} (closed loop, attachment)"),
+            held_out: false,
+            nominal_rms_mm: closed_loop_rms_m(c, &PlantEffects::default())? * 1e3,
+            fitted_rms_mm: closed_loop_rms_m(c, &effects)? * 1e3,
+        });
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let header = format!(
         "# Fitted by `softbci experiment fit-plant` to the iser-2023 closed-loop runs except {} \
-         (held out); see docs/plant.md.\n",
-        t.holdout
+         (held out){}; see docs/plant.md.\n",
+        t.holdout,
+        closed_loop.as_ref().map_or(String::new(), |(p, _)| format!(
+            " and the closed loop of {p}"
+        ))
     );
     let toml_text = header + &toml::to_string(&effects)?;
     let plant_path = args.out.join("plant-fitted.toml");
@@ -377,16 +444,18 @@ mod tests {
     }
 
     #[test]
-    fn the_fit_recovers_a_known_rest_length_and_stiffness_from_synthetic_replays() {
-        let truth_x = [0.0, 40.0, 0.0, 1.1, 0.01];
+    fn the_fit_recovers_a_known_rest_length_stiffness_coupling_and_shear_from_synthetic_replays() {
+        let truth_x = [0.0, 40.0, 0.0, 1.1, 0.01, 0.95, -0.015];
         let run = synthetic(&effects_of(&truth_x));
-        let (x, report) = fit(&[&run], 2, 10).unwrap();
+        let (x, report) = fit(&[&run], None, 5, 12).unwrap();
         assert!(
             report.fitted_train_rms_mm < 0.2 * report.nominal_train_rms_mm,
             "{report:?}"
         );
         assert!((x[3] - 1.1).abs() < 0.03, "stiffness scale {}", x[3]);
         assert!((x[4] - 0.01).abs() < 0.003, "rest strain {}", x[4]);
+        assert!((x[5] - 0.95).abs() < 0.02, "elongation coupling {}", x[5]);
+        assert!((x[6] + 0.015).abs() < 0.003, "rest shear {}", x[6]);
     }
 
     #[test]

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use plotters::prelude::*;
 use serde::Serialize;
-use softbci_core::control::{ControllerConfig, ImpedanceController};
+use softbci_core::control::{ControllerConfig, ImpedanceController, ImpedanceGains};
 use softbci_core::model::{HsaParams, Vec2};
 use softbci_core::offline::runner::{Trace, TraceSample};
 use softbci_core::sim::effects::{
@@ -82,8 +82,17 @@ pub struct TrackArgs {
     #[arg(long, value_name = "ID", default_value = "20230925_113825")]
     pub holdout: String,
     /// fit-plant: coordinate-search passes over the parameters.
-    #[arg(long, value_name = "N", default_value_t = 2)]
+    #[arg(long, value_name = "N", default_value_t = 3)]
     pub fit_sweeps: usize,
+    /// fit-plant: a BMI-study run (long format, with the end-effector attachment) whose
+    /// attractor the fitted plant also follows in closed loop, counted as one more run of the
+    /// objective; `none` fits the iser-2023 replays alone.
+    #[arg(
+        long,
+        value_name = "FILE|none",
+        default_value = "../shared/data/robot/privileged_20231030_181558.csv"
+    )]
+    pub fit_closed_loop: String,
 }
 
 /// Parses a plant-effects TOML text (the keys of [`PlantEffects`]) and validates it.
@@ -206,38 +215,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     match (&t.attractor, &t.actuation) {
         (Some(path), None) => {
             let curves = LongCurves::read(path)?;
-            let (stem, cx, cy) = curves.target()?;
-            let t_end = cx
-                .last()
-                .map_or(0.0, |v| v.0)
-                .max(cy.last().map_or(0.0, |v| v.0));
-            if t_end <= 0.0 {
-                bail!(
-                    "{}: the {stem} curves end at or before t = 0",
-                    path.display()
-                );
-            }
+            let (stem, _, _) = curves.target()?;
             let rate = 50.0;
-            let controller =
-                ImpedanceController::new(params, args.gains.gains()?, ControllerConfig::REFERENCE)?;
-            let target = |s: f64| Vec2::new(interpolate(cx, s), interpolate(cy, s));
-            let samples = track_attractor(&mut plant, &controller, &target, t_end, rate)?;
-            // RMS at the measured vertices within the run, the trace interpolated there.
-            let sim_x: Vec<(f64, f64)> = samples.iter().map(|s| (s.t_secs, s.ee.x_m)).collect();
-            let sim_y: Vec<(f64, f64)> = samples.iter().map(|s| (s.t_secs, s.ee.y_m)).collect();
-            let diffs = |name: &str, sim: &[(f64, f64)]| -> Vec<f64> {
-                curves
-                    .curve(name)
-                    .unwrap_or(&[])
-                    .iter()
-                    .filter(|(tm, _)| (0.0..=t_end).contains(tm))
-                    .map(|&(tm, v)| interpolate(sim, tm) - v)
-                    .collect()
-            };
-            let rms = RmsError::of(
-                &diffs("endeffector_x", &sim_x),
-                &diffs("endeffector_y", &sim_y),
-            );
+            let (samples, rms) =
+                follow_attractor(&curves, &mut plant, params, args.gains.gains()?, rate)
+                    .with_context(|| path.display().to_string())?;
             let measured_m = samples
                 .iter()
                 .map(
@@ -313,6 +295,49 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
         (None, None) => bail!("track needs --attractor FILE or --actuation FILE"),
         (Some(_), Some(_)) => bail!("give one of --attractor and --actuation"),
     }
+}
+
+/// Follows the file's attractor (or setpoint) curves from rest with the impedance controller on
+/// `plant` at `rate_hz`; returns the trace and the RMS distance to the file's measured end
+/// effector at its vertices inside the run (None without `endeffector_x/y`).
+///
+/// # Errors
+/// Curves that end at or before t = 0, bad gains or a failed simulation.
+pub fn follow_attractor(
+    curves: &LongCurves,
+    plant: &mut EffectPlant,
+    params: HsaParams,
+    gains: ImpedanceGains,
+    rate_hz: f64,
+) -> anyhow::Result<(Vec<TrackSample>, Option<RmsError>)> {
+    let (stem, cx, cy) = curves.target()?;
+    let t_end = cx
+        .last()
+        .map_or(0.0, |v| v.0)
+        .max(cy.last().map_or(0.0, |v| v.0));
+    if t_end <= 0.0 {
+        bail!("the {stem} curves end at or before t = 0");
+    }
+    let controller = ImpedanceController::new(params, gains, ControllerConfig::REFERENCE)?;
+    let target = |s: f64| Vec2::new(interpolate(cx, s), interpolate(cy, s));
+    let samples = track_attractor(plant, &controller, &target, t_end, rate_hz)?;
+    // RMS at the measured vertices within the run, the trace interpolated there.
+    let sim_x: Vec<(f64, f64)> = samples.iter().map(|s| (s.t_secs, s.ee.x_m)).collect();
+    let sim_y: Vec<(f64, f64)> = samples.iter().map(|s| (s.t_secs, s.ee.y_m)).collect();
+    let diffs = |name: &str, sim: &[(f64, f64)]| -> Vec<f64> {
+        curves
+            .curve(name)
+            .unwrap_or(&[])
+            .iter()
+            .filter(|(tm, _)| (0.0..=t_end).contains(tm))
+            .map(|&(tm, v)| interpolate(sim, tm) - v)
+            .collect()
+    };
+    let rms = RmsError::of(
+        &diffs("endeffector_x", &sim_x),
+        &diffs("endeffector_y", &sim_y),
+    );
+    Ok((samples, rms))
 }
 
 fn trace_csv(run: &TrackRun) -> String {
