@@ -129,15 +129,86 @@ pub struct ServerConfig {
 #[serde(deny_unknown_fields)]
 pub struct SourcesConfig {
     /// `sim` or `dynamixel`.
-    pub robot: String,
+    pub robot: RobotSource,
     /// `sim` or `natnet`.
-    pub pose: String,
+    pub pose: PoseSource,
     /// `simulated`, `replay`, `lsl`, `openvibe` or `none`.
-    pub eeg: String,
-    /// `label`, `signal` or `none`.
-    pub participant: String,
+    pub eeg: EegSource,
+    /// `label`, `signal`, `eeg` or `none`.
+    pub participant: ParticipantLevel,
     /// Bipolar derivations for LSL and replayed recordings.
     pub derivations: Vec<String>,
+}
+
+/// `sources.robot`: which robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotSource {
+    /// The simulated robot.
+    Sim,
+    /// The Dynamixel robot (`[robot.dynamixel]`).
+    Dynamixel,
+}
+
+/// `sources.pose`: where the end-effector pose comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PoseSource {
+    /// The simulated robot's own pose.
+    #[serde(rename = "sim")]
+    Sim,
+    /// OptiTrack over NatNet (`[pose.natnet]`).
+    #[serde(rename = "natnet")]
+    NatNet,
+}
+
+/// `sources.eeg`: where EEG or labels come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EegSource {
+    /// The simulated participant.
+    #[serde(rename = "simulated")]
+    Simulated,
+    /// A recording replayed (`[eeg.replay]`).
+    #[serde(rename = "replay")]
+    Replay,
+    /// An LSL stream (`[eeg.lsl]`).
+    #[serde(rename = "lsl")]
+    Lsl,
+    /// OpenViBE's labels (`[eeg.openvibe]`).
+    #[serde(rename = "openvibe")]
+    OpenVibe,
+    /// None (keyboard).
+    #[serde(rename = "none")]
+    None,
+}
+
+/// `control.law`: the impedance law (core's [`LawVariant`], spelled as the configuration does).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ControlLaw {
+    /// [`LawVariant::Reference3x3`].
+    #[serde(rename = "reference_3x3")]
+    Reference3x3,
+    /// [`LawVariant::Paper2x3`].
+    #[serde(rename = "paper_2x3")]
+    Paper2x3,
+}
+
+impl From<ControlLaw> for LawVariant {
+    fn from(law: ControlLaw) -> Self {
+        match law {
+            ControlLaw::Reference3x3 => Self::Reference3x3,
+            ControlLaw::Paper2x3 => Self::Paper2x3,
+        }
+    }
+}
+
+/// `session.autostart`: the session started with the console.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Autostart {
+    /// None.
+    None,
+    /// Free control.
+    FreeControl,
 }
 
 /// `[control]`.
@@ -151,11 +222,11 @@ pub struct ControlConfig {
     /// N·s/m.
     pub kd_ns_per_m: f64,
     /// `reference_3x3` or `paper_2x3`.
-    pub law: String,
+    pub law: ControlLaw,
     /// `reference` or `bounded`.
-    pub lm: String,
+    pub lm: LmVariant,
     /// `hold` or `make_safe`.
-    pub on_pose_loss: String,
+    pub on_pose_loss: PoseLossPolicy,
     /// s.
     pub pose_timeout_secs: f64,
     /// Run a control step as soon as a label moves the attractor.
@@ -228,8 +299,8 @@ pub struct PlannerToml {
 pub struct SimConfig {
     /// Factor on the nominal damping.
     pub damping_multiplier: f64,
-    /// Integrator name.
-    pub integrator: String,
+    /// `rosenbrock`, `dopri5`, `tsit5` or `euler`.
+    pub integrator: Integrator,
     /// s.
     pub internal_dt_secs: f64,
     /// `nominal`, `fitted` or a plant-effects TOML file.
@@ -262,7 +333,7 @@ pub struct ParticipantToml {
 #[serde(deny_unknown_fields)]
 pub struct SessionConfig {
     /// `none` or `free_control`.
-    pub autostart: String,
+    pub autostart: Autostart,
     /// Record sessions.
     pub record: bool,
     /// Train a demo decoder at start (signal-level participant only).
@@ -317,6 +388,16 @@ pub struct Settings {
     pub study: crate::study::StudyProtocol,
 }
 
+/// A closed-set name as the configuration spells it (for command-line flags that override a
+/// key): the error lists the names serde accepts.
+///
+/// # Errors
+/// serde's "unknown variant" message.
+pub fn parse_name<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    T::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(text))
+        .map_err(|e| e.to_string())
+}
+
 fn merge(base: &mut toml::Value, overlay: toml::Value) {
     match (base, overlay) {
         (toml::Value::Table(base), toml::Value::Table(overlay)) => {
@@ -360,6 +441,8 @@ impl Config {
             merge(&mut value, parse_value(text, name)?);
             origin = name.to_owned();
         }
+        // toml names the key of a refused value (`in `control.law``), and serde lists the names
+        // a closed-set key accepts.
         value
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::Parse {

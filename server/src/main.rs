@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use softbci_server::config::Config;
+use softbci_core::offline::world::ParticipantLevel;
+use softbci_server::config::{Config, EegSource, PoseSource, RobotSource, parse_name};
 use tokio_util::sync::CancellationToken;
 use tracing_subscriber::EnvFilter;
 
@@ -50,17 +51,17 @@ struct ServeArgs {
     #[arg(long, value_name = "DIR")]
     recordings: Option<PathBuf>,
     /// Simulated participant: `label`, `signal`, `eeg` or `none` (overrides `sources.participant`).
-    #[arg(long, value_name = "LEVEL")]
-    participant: Option<String>,
+    #[arg(long, value_name = "LEVEL", value_parser = parse_name::<ParticipantLevel>)]
+    participant: Option<ParticipantLevel>,
     /// Robot: `sim` or `dynamixel` (overrides `sources.robot`).
-    #[arg(long, value_name = "ROBOT")]
-    robot: Option<String>,
+    #[arg(long, value_name = "ROBOT", value_parser = parse_name::<RobotSource>)]
+    robot: Option<RobotSource>,
     /// Pose source: `sim` or `natnet` (overrides `sources.pose`).
-    #[arg(long, value_name = "POSE")]
-    pose: Option<String>,
+    #[arg(long, value_name = "POSE", value_parser = parse_name::<PoseSource>)]
+    pose: Option<PoseSource>,
     /// EEG source: `simulated`, `replay`, `lsl`, `openvibe` or `none` (overrides `sources.eeg`).
-    #[arg(long, value_name = "EEG")]
-    eeg: Option<String>,
+    #[arg(long, value_name = "EEG", value_parser = parse_name::<EegSource>)]
+    eeg: Option<EegSource>,
     /// With `--participant eeg`: the recording (given `--eeg-dir`, these replace
     /// `[participant.eeg]`).
     #[command(flatten)]

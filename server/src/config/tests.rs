@@ -141,8 +141,11 @@ fn bad_values_name_their_key() {
             "server.allowed_origins",
         ),
     ] {
-        let cfg = Config::from_layers(Some((toml, "u.toml"))).unwrap();
-        let msg = cfg.validate().unwrap_err().to_string();
+        // A closed-set key's unknown name is refused as the file is read, the rest in validation.
+        let msg = Config::from_layers(Some((toml, "u.toml")))
+            .and_then(|cfg| cfg.validate())
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains(key), "{toml}: {msg}");
     }
 }
@@ -170,4 +173,45 @@ fn the_real_eeg_participant_needs_its_recording() {
     );
     let bad = "[participant.eeg]\neeg_dir = \"S007\"\nbogus = 1\n";
     assert!(Config::from_layers(Some((bad, "u.toml"))).is_err());
+}
+
+#[test]
+fn a_closed_set_key_lists_its_names() {
+    for (toml, key, names) in [
+        (
+            "[control]\nlaw = \"pid\"\n",
+            "control.law",
+            &["reference_3x3", "paper_2x3"][..],
+        ),
+        (
+            "[sources]\neeg = \"bluetooth\"\n",
+            "sources.eeg",
+            &["simulated", "replay", "lsl", "openvibe", "none"],
+        ),
+        (
+            "[session]\nautostart = \"adl\"\n",
+            "session.autostart",
+            &["none", "free_control"],
+        ),
+        (
+            "[sim]\nintegrator = \"rk4\"\n",
+            "sim.integrator",
+            &["rosenbrock", "euler"],
+        ),
+    ] {
+        let msg = Config::from_layers(Some((toml, "u.toml")))
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("u.toml") && msg.contains(key), "{msg}");
+        assert!(names.iter().all(|n| msg.contains(n)), "{msg}");
+    }
+    assert_eq!(
+        parse_name::<RobotSource>("dynamixel"),
+        Ok(RobotSource::Dynamixel)
+    );
+    assert!(
+        parse_name::<PoseSource>("mocap")
+            .unwrap_err()
+            .contains("natnet")
+    );
 }

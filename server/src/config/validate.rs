@@ -80,25 +80,13 @@ impl Config {
             .clone()
             .try_into()
             .map_err(|e: toml::de::Error| invalid("outlets.lsl_streams", e.to_string()))?;
-        let robot = match self.sources.robot.as_str() {
-            "sim" => RobotChoice::Sim,
-            "dynamixel" => RobotChoice::Dynamixel(Box::new(dynamixel)),
-            other => {
-                return Err(invalid(
-                    "sources.robot",
-                    format!("`{other}`: use \"sim\" or \"dynamixel\""),
-                ));
-            }
+        let robot = match self.sources.robot {
+            RobotSource::Sim => RobotChoice::Sim,
+            RobotSource::Dynamixel => RobotChoice::Dynamixel(Box::new(dynamixel)),
         };
-        let pose = match self.sources.pose.as_str() {
-            "sim" => PoseChoice::Sim,
-            "natnet" => PoseChoice::NatNet(Box::new(natnet)),
-            other => {
-                return Err(invalid(
-                    "sources.pose",
-                    format!("`{other}`: use \"sim\" or \"natnet\""),
-                ));
-            }
+        let pose = match self.sources.pose {
+            PoseSource::Sim => PoseChoice::Sim,
+            PoseSource::NatNet => PoseChoice::NatNet(Box::new(natnet)),
         };
         match (&robot, &pose) {
             (RobotChoice::Sim, PoseChoice::NatNet(_)) => {
@@ -115,25 +103,17 @@ impl Config {
             }
             _ => {}
         }
-        let eeg = match self.sources.eeg.as_str() {
-            "simulated" => EegChoice::Simulated,
-            "none" => EegChoice::None,
-            "replay" => {
+        let eeg = match self.sources.eeg {
+            EegSource::Simulated => EegChoice::Simulated,
+            EegSource::None => EegChoice::None,
+            EegSource::Replay => {
                 if replay.file.as_os_str().is_empty() {
                     return Err(invalid("eeg.replay.file", "name the EDF file to replay"));
                 }
                 EegChoice::Replay(replay)
             }
-            "lsl" => EegChoice::Lsl(Box::new(lsl), self.sources.derivations.clone()),
-            "openvibe" => EegChoice::OpenVibe(Box::new(openvibe)),
-            other => {
-                return Err(invalid(
-                    "sources.eeg",
-                    format!(
-                        "`{other}`: use \"simulated\", \"replay\", \"lsl\", \"openvibe\" or \"none\""
-                    ),
-                ));
-            }
+            EegSource::Lsl => EegChoice::Lsl(Box::new(lsl), self.sources.derivations.clone()),
+            EegSource::OpenVibe => EegChoice::OpenVibe(Box::new(openvibe)),
         };
         if !matches!(robot, RobotChoice::Sim) && matches!(eeg, EegChoice::Simulated) {
             return Err(invalid(
@@ -178,18 +158,7 @@ impl Config {
             .map_err(|e| invalid("server.allowed_origins", e.to_string()))?;
 
         let sources = self.sources()?;
-        let mut level = match self.sources.participant.as_str() {
-            "label" => ParticipantLevel::Label,
-            "signal" => ParticipantLevel::Signal,
-            "eeg" => ParticipantLevel::Eeg,
-            "none" => ParticipantLevel::None,
-            other => {
-                return Err(invalid(
-                    "sources.participant",
-                    format!("`{other}`: use \"label\", \"signal\", \"eeg\" or \"none\""),
-                ));
-            }
-        };
+        let mut level = self.sources.participant;
         let eeg_participant = if level == ParticipantLevel::Eeg {
             let e = self.participant.eeg.clone().unwrap_or_default();
             if e.eeg_dir.is_none() || e.eeg_train_runs.is_none() || e.eeg_play_runs.is_none() {
@@ -214,35 +183,9 @@ impl Config {
         }
         let gains = ImpedanceGains::isotropic(c.kp_n_per_m, c.kd_ns_per_m)
             .map_err(|e| invalid("control.kp_n_per_m", e.to_string()))?;
-        let law = match c.law.as_str() {
-            "reference_3x3" => LawVariant::Reference3x3,
-            "paper_2x3" => LawVariant::Paper2x3,
-            other => {
-                return Err(invalid(
-                    "control.law",
-                    format!("`{other}`: use \"reference_3x3\" or \"paper_2x3\""),
-                ));
-            }
-        };
-        let (lm, lm_settings) = match c.lm.as_str() {
-            "reference" => (LmVariant::Reference, LmSettings::REFERENCE),
-            "bounded" => (LmVariant::Bounded, LmSettings::TIGHT),
-            other => {
-                return Err(invalid(
-                    "control.lm",
-                    format!("`{other}`: use \"reference\" or \"bounded\""),
-                ));
-            }
-        };
-        let on_pose_loss = match c.on_pose_loss.as_str() {
-            "hold" => PoseLossPolicy::Hold,
-            "make_safe" => PoseLossPolicy::MakeSafe,
-            other => {
-                return Err(invalid(
-                    "control.on_pose_loss",
-                    format!("`{other}`: use \"hold\" or \"make_safe\""),
-                ));
-            }
+        let lm_settings = match c.lm {
+            LmVariant::Reference => LmSettings::REFERENCE,
+            LmVariant::Bounded => LmSettings::TIGHT,
         };
 
         let p = &self.planner;
@@ -261,18 +204,9 @@ impl Config {
             .validate()
             .map_err(|e| invalid("planner", e.to_string()))?;
 
-        let integrator = Integrator::from_name(&self.sim.integrator).ok_or_else(|| {
-            invalid(
-                "sim.integrator",
-                format!(
-                    "`{}`: use \"rosenbrock\", \"dopri5\", \"tsit5\" or \"euler\"",
-                    self.sim.integrator
-                ),
-            )
-        })?;
         let plant = PlantConfig {
             damping_multiplier: positive("sim.damping_multiplier", self.sim.damping_multiplier)?,
-            integrator,
+            integrator: self.sim.integrator,
             internal_dt_secs: positive("sim.internal_dt_secs", self.sim.internal_dt_secs)?,
             ..PlantConfig::FAST
         };
@@ -302,8 +236,8 @@ impl Config {
         let engine = EngineConfig {
             control_rate_hz: rate_hz,
             controller: ControllerConfig {
-                law,
-                lm,
+                law: c.law.into(),
+                lm: c.lm,
                 lm_settings,
                 ..ControllerConfig::REFERENCE
             },
@@ -313,7 +247,7 @@ impl Config {
             eeg_timeout_secs: positive("planner.eeg_timeout_secs", p.eeg_timeout_secs)?,
             pose_timeout_secs: positive("control.pose_timeout_secs", c.pose_timeout_secs)?,
             label_max_age_secs: positive("planner.label_max_age_secs", p.label_max_age_secs)?,
-            on_pose_loss,
+            on_pose_loss: c.on_pose_loss,
             integral: IntegralConfig {
                 gain_per_s: if c.integral_gain_per_s == 0.0 {
                     0.0
@@ -335,19 +269,13 @@ impl Config {
             seed: pt.seed,
             ..WorldConfig::default()
         };
-        let autostart = match self.session.autostart.as_str() {
-            "none" => None,
-            "free_control" => Some(crate::wire::StartSessionRequest {
+        let autostart = match self.session.autostart {
+            Autostart::None => None,
+            Autostart::FreeControl => Some(crate::wire::StartSessionRequest {
                 kind: "free_control".into(),
                 note: Some("started with the console".into()),
                 ..Default::default()
             }),
-            other => {
-                return Err(invalid(
-                    "session.autostart",
-                    format!("`{other}`: use \"none\" or \"free_control\""),
-                ));
-            }
         };
         if !(self.view.half_extent_m.is_finite() && self.view.half_extent_m > 0.0) {
             return Err(invalid("view.half_extent_m", "must be positive"));
