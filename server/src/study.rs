@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::record::{Manifest, UtcTime};
-use crate::wire::{STUDY_STEP_KINDS, StudyMsg, StudyStepMsg, StudyStepSpec};
+use crate::wire::{Closed, SessionKind, StudyMsg, StudyStepKind, StudyStepMsg, StudyStepSpec};
 
 /// A protocol: its name and ordered steps.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -48,12 +48,12 @@ pub fn participant_error(code: &str) -> String {
     )
 }
 
-fn is_calibration(kind: &str) -> bool {
-    matches!(kind, "imagery_calibration" | "jaw_calibration")
+fn is_calibration(kind: StudyStepKind) -> bool {
+    kind.session().is_some_and(SessionKind::is_calibration)
 }
 
-fn is_setpoint(kind: &str) -> bool {
-    matches!(kind, "setpoint_regulation" | "privileged_baseline")
+fn is_setpoint(kind: StudyStepKind) -> bool {
+    kind.session().is_some_and(SessionKind::is_setpoint)
 }
 
 /// Checks a protocol: names, kinds, settings in range and used by their kind, and the order
@@ -93,16 +93,13 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         if p.steps[..i].iter().any(|o| o.id == *id) {
             return Err(at("the id is used by an earlier step".into()));
         }
-        let kind = s.kind.as_str();
-        if !STUDY_STEP_KINDS.contains(&kind) {
-            return Err(at(format!(
-                "unknown kind {kind:?}: use {}",
-                STUDY_STEP_KINDS.join(", ")
-            )));
-        }
+        let kind = s.kind;
         let unused = |name: &str, set: bool, used: bool| {
             if set && !used {
-                Err(at(format!("{name} does not apply to a {kind} step")))
+                Err(at(format!(
+                    "{name} does not apply to a {} step",
+                    kind.name()
+                )))
             } else {
                 Ok(())
             }
@@ -122,12 +119,13 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         unused(
             "duration_secs",
             s.duration_secs.is_some(),
-            kind == "adl_task",
+            kind == StudyStepKind::Session(SessionKind::AdlTask),
         )?;
-        unused("pipeline", s.pipeline.is_some(), kind == "train")?;
-        unused("lda", s.lda.is_some(), kind == "train")?;
-        unused("mains", s.mains.is_some(), kind == "train")?;
-        unused("prior", s.prior.is_some(), kind == "train")?;
+        let train = kind == StudyStepKind::Train;
+        unused("pipeline", s.pipeline.is_some(), train)?;
+        unused("lda", s.lda.is_some(), train)?;
+        unused("mains", s.mains.is_some(), train)?;
+        unused("prior", s.prior.is_some(), train)?;
         if let Some(t) = s.trials_per_class
             && !(2..=500).contains(&t)
         {
@@ -143,28 +141,17 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         {
             return Err(at(format!("duration_secs must be positive, got {v}")));
         }
-        let one_of = |name: &str, v: &Option<String>, allowed: &[&str]| match v {
-            Some(v) if !allowed.contains(&v.as_str()) => {
-                Err(at(format!("{name} {v:?}: use {}", allowed.join(", "))))
-            }
-            _ => Ok(()),
-        };
-        one_of("setpoints", &s.setpoints, &["paper", "random"])?;
-        one_of("pipeline", &s.pipeline, &crate::wire::PIPELINE_NAMES)?;
-        one_of("lda", &s.lda, &["plain", "shrinkage"])?;
-        one_of("mains", &s.mains, &["auto", "50", "60", "off"])?;
-        one_of("prior", &s.prior, &crate::wire::PRIOR_NAMES)?;
         match kind {
-            "train" if !seen_calibration => {
+            StudyStepKind::Train if !seen_calibration => {
                 return Err(at("a train step needs a calibration step before it".into()));
             }
-            "accept" if !seen_train => {
+            StudyStepKind::Accept if !seen_train => {
                 return Err(at("an accept step needs a train step before it".into()));
             }
             _ => {}
         }
         seen_calibration |= is_calibration(kind);
-        seen_train |= kind == "train";
+        seen_train |= train;
     }
     Ok(())
 }
@@ -270,14 +257,14 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
 pub fn forget_trainings(s: &mut StudyMsg) -> bool {
     let mut changed = false;
     for i in 0..s.steps.len() {
-        if s.steps[i].spec.kind != "train" || s.steps[i].status != status::DONE {
+        if s.steps[i].spec.kind != StudyStepKind::Train || s.steps[i].status != status::DONE {
             continue;
         }
         let accept_pending = s.steps[i + 1..]
             .iter()
-            .take_while(|st| st.spec.kind != "train")
+            .take_while(|st| st.spec.kind != StudyStepKind::Train)
             .any(|st| {
-                st.spec.kind == "accept"
+                st.spec.kind == StudyStepKind::Accept
                     && st.status != status::DONE
                     && st.status != status::SKIPPED
             });
@@ -426,12 +413,14 @@ impl StudyStore {
 
 #[cfg(test)]
 mod tests {
+    use softbci_core::decode::ClassPrior;
+
     use super::*;
 
     fn step(id: &str, kind: &str) -> StudyStepSpec {
         StudyStepSpec {
             id: id.into(),
-            kind: kind.into(),
+            kind: StudyStepKind::parse(kind).unwrap(),
             trials_per_class: None,
             seed: None,
             setpoints: None,
@@ -486,20 +475,25 @@ mod tests {
             e.contains("trials_per_class does not apply to a adl_task step"),
             "{e}"
         );
-        let e = validate_protocol(&p(vec![step("x", "dance")])).unwrap_err();
+        // Unknown names are refused as the step is read (a request body, the configuration).
+        let read = |v: serde_json::Value| {
+            serde_json::from_value::<StudyStepSpec>(v)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = read(serde_json::json!({"id": "x", "kind": "dance"}));
         assert!(e.contains("unknown kind"), "{e}");
         // Class priors: on train steps only, and only the two names.
         let mut train = step("train", "train");
-        train.prior = Some("empirical".into());
-        assert!(validate_protocol(&p(vec![cal.clone(), train.clone()])).is_ok());
-        train.prior = Some("uniform".into());
-        let e = validate_protocol(&p(vec![cal.clone(), train])).unwrap_err();
+        train.prior = Some(ClassPrior::Empirical);
+        assert!(validate_protocol(&p(vec![cal.clone(), train])).is_ok());
+        let e = read(serde_json::json!({"id": "train", "kind": "train", "prior": "uniform"}));
         assert!(
             e.contains("prior \"uniform\": use balanced, empirical"),
             "{e}"
         );
         let mut cal_prior = cal.clone();
-        cal_prior.prior = Some("balanced".into());
+        cal_prior.prior = Some(ClassPrior::Balanced);
         let e = validate_protocol(&p(vec![cal_prior])).unwrap_err();
         assert!(e.contains("prior does not apply"), "{e}");
     }
@@ -510,12 +504,7 @@ mod tests {
             .unwrap()
             .validate()
             .unwrap();
-        let kinds: Vec<&str> = settings
-            .study
-            .steps
-            .iter()
-            .map(|s| s.kind.as_str())
-            .collect();
+        let kinds: Vec<String> = settings.study.steps.iter().map(|s| s.kind.name()).collect();
         assert_eq!(
             kinds,
             [

@@ -7,15 +7,15 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 
 use softbci_core::decode::{
-    self, ClassPrior, Cue, CueLabel, DecoderConfig, IcaRemoval, LdaKind, PipelineChoice,
-    TrainedDecoder, TrainingRecording, TrainingReport,
+    self, Cue, CueLabel, DecoderConfig, IcaRemoval, TrainedDecoder, TrainingRecording,
+    TrainingReport,
 };
 use softbci_core::dsp::detect_mains;
 use softbci_core::experiment::graz::CueClass;
 use softbci_hardware::edf;
 
 use crate::record::{DERIVATIONS, Manifest};
-use crate::wire::TrainRequest;
+use crate::wire::{Mains, TrainRequest};
 
 /// The paper's acceptance threshold for the imagery classifier (OpenViBE-compatible CV).
 pub const PAPER_IMAGERY_THRESHOLD: f64 = 0.75;
@@ -180,40 +180,15 @@ pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> 
     config.erds.span_end_secs = 5.0;
     config.erds.baseline_start_secs = -3.0;
     config.erds.baseline_end_secs = 0.0;
-    match req.lda.as_deref() {
-        None | Some("plain") => {}
-        Some("shrinkage") => config.lda = LdaKind::LedoitWolf,
-        Some(other) => {
-            return Err(TrainingError::Request(format!(
-                "lda: use \"plain\" or \"shrinkage\", got {other:?}"
-            )));
-        }
+    config.lda = req.lda.unwrap_or_default().into();
+    if let Some(p) = req.prior {
+        config.prior = p;
     }
-    if let Some(p) = &req.prior {
-        // As for the pipeline: exactly the names the OpenAPI document lists.
-        let known = crate::wire::PRIOR_NAMES.contains(&p.as_str());
-        config.prior = known
-            .then(|| ClassPrior::parse(p))
-            .flatten()
-            .ok_or_else(|| {
-                TrainingError::Request(format!("prior: use {}, got {p:?}", ClassPrior::NAMES))
-            })?;
+    if let Some(p) = req.pipeline {
+        config.pipeline = p;
     }
-    if let Some(p) = &req.pipeline {
-        // Exactly the names the OpenAPI document lists (the CLI's parser is more lenient).
-        let known = crate::wire::PIPELINE_NAMES.contains(&p.as_str());
-        config.pipeline = known
-            .then(|| PipelineChoice::parse(p))
-            .flatten()
-            .ok_or_else(|| {
-                TrainingError::Request(format!(
-                    "pipeline: use {}, got {p:?}",
-                    PipelineChoice::NAMES
-                ))
-            })?;
-    }
-    let mains_note = match req.mains.as_deref() {
-        None | Some("auto") => {
+    let mains_note = match req.mains.unwrap_or_default() {
+        Mains::Auto => {
             let channels: Vec<Vec<f64>> = (0..3)
                 .map(|c| {
                     recordings
@@ -227,21 +202,19 @@ pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> 
             config.front_end.notch_hz = est.line_hz;
             format!("mains notch: detected {}", est.describe())
         }
-        Some("off") => {
+        Mains::Off => {
             config.front_end.notch_hz = None;
             "mains notch: off (operator)".into()
         }
-        Some(f) => match f.parse::<f64>() {
-            Ok(hz) if f == "50" || f == "60" => {
-                config.front_end.notch_hz = Some(hz);
-                format!("mains notch: {hz} Hz (operator)")
-            }
-            _ => {
-                return Err(TrainingError::Request(format!(
-                    "mains: use auto, 50, 60 or off, got {f:?}"
-                )));
-            }
-        },
+        Mains::Hz50 | Mains::Hz60 => {
+            let hz = if req.mains == Some(Mains::Hz50) {
+                50.0
+            } else {
+                60.0
+            };
+            config.front_end.notch_hz = Some(hz);
+            format!("mains notch: {hz} Hz (operator)")
+        }
     };
     if let Some(remove) = &req.ica_remove {
         if remove.iter().any(|i| *i >= 3) {

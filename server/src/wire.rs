@@ -12,6 +12,7 @@
 use serde::{Deserialize, Serialize};
 use softbci_core::bmi::{Axis, NoMotion, PlannerConfig};
 use softbci_core::control::ImpedanceGains;
+use softbci_core::decode::{ClassPrior, PipelineChoice};
 use softbci_core::engine::{self, HoldKind, LatencySummary, Marker, MarkerKind, Mode, Snapshot};
 use softbci_core::experiment::graz::{CueClass, GrazEvent};
 use softbci_core::model::{HsaModel, RobotShape};
@@ -19,6 +20,7 @@ use softbci_core::quality::{ChannelQuality, QualityStatus};
 use utoipa::ToSchema;
 
 mod marker;
+mod names;
 mod presets;
 mod requests;
 mod scene;
@@ -27,11 +29,11 @@ mod state;
 mod study;
 
 pub use marker::*;
+pub use names::{Closed, Lda, Mains, SessionKind, Setpoints, StudyStepKind};
 pub use presets::*;
 pub use requests::*;
 pub use scene::*;
 use schema::*;
-pub use schema::{PIPELINE_NAMES, PRIOR_NAMES, SESSION_KINDS};
 pub use state::*;
 pub use study::*;
 

@@ -272,7 +272,7 @@ impl Config {
         let autostart = match self.session.autostart {
             Autostart::None => None,
             Autostart::FreeControl => Some(crate::wire::StartSessionRequest {
-                kind: "free_control".into(),
+                kind: crate::wire::SessionKind::FreeControl,
                 note: Some("started with the console".into()),
                 ..Default::default()
             }),

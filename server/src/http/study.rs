@@ -15,7 +15,8 @@ use crate::live::Request;
 use crate::record::StudyRef;
 use crate::study::{self, StudyProtocol, status};
 use crate::wire::{
-    self, StartStudyRequest, StudyMsg, StudyNextRequest, StudySkipRequest, StudyStepMsg,
+    self, SessionKind, StartStudyRequest, StudyMsg, StudyNextRequest, StudySkipRequest,
+    StudyStepKind, StudyStepMsg,
 };
 
 fn save(state: &AppState, s: &StudyMsg) -> Result<(), ApiError> {
@@ -171,15 +172,20 @@ pub(super) async fn next(
     let (i, s) = next_step(current_study(&state, &mut current)?, &req.step)?;
     // Worked on a copy: the study changes only once the step has started.
     let mut updated = s.clone();
-    match updated.steps[i].spec.kind.as_str() {
-        "train" => train_step(&state, &mut updated, i).await?,
-        "accept" => accept_step(&state, &mut updated, i, req.accept_anyway).await?,
-        _ => session_step(&state, &mut updated, i).await?,
+    match updated.steps[i].spec.kind {
+        StudyStepKind::Train => train_step(&state, &mut updated, i).await?,
+        StudyStepKind::Accept => accept_step(&state, &mut updated, i, req.accept_anyway).await?,
+        StudyStepKind::Session(kind) => session_step(&state, &mut updated, i, kind).await?,
     }
     Ok(Json(commit(&state, s, updated)?))
 }
 
-async fn session_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), ApiError> {
+async fn session_step(
+    state: &AppState,
+    s: &mut StudyMsg,
+    i: usize,
+    kind: SessionKind,
+) -> Result<(), ApiError> {
     if !state.studies.record {
         return Err(ApiError::Conflict(
             "sessions are not recorded ([session] record = false): a study needs its sessions \
@@ -189,11 +195,11 @@ async fn session_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<()
     }
     let spec = &s.steps[i].spec;
     let request = wire::StartSessionRequest {
-        kind: spec.kind.clone(),
+        kind,
         note: Some(format!("study {} step {}", s.id, spec.id)),
         trials_per_class: spec.trials_per_class,
         seed: spec.seed,
-        setpoints: spec.setpoints.clone(),
+        setpoints: spec.setpoints,
         step_secs: spec.step_secs,
         duration_secs: spec.duration_secs,
     };
@@ -230,9 +236,9 @@ fn calibration_sessions(s: &StudyMsg, i: usize) -> (Vec<String>, Vec<String>) {
         let Some(f) = st.sessions.last().filter(|_| st.status == status::DONE) else {
             continue;
         };
-        match st.spec.kind.as_str() {
-            "imagery_calibration" => imagery.push(f.clone()),
-            "jaw_calibration" => jaw.push(f.clone()),
+        match st.spec.kind {
+            StudyStepKind::Session(SessionKind::ImageryCalibration) => imagery.push(f.clone()),
+            StudyStepKind::Session(SessionKind::JawCalibration) => jaw.push(f.clone()),
             _ => {}
         }
     }
@@ -253,10 +259,10 @@ async fn train_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), 
         imagery,
         jaw,
         ica_remove: None,
-        lda: spec.lda.clone(),
-        pipeline: spec.pipeline.clone(),
-        mains: spec.mains.clone(),
-        prior: spec.prior.clone(),
+        lda: spec.lda,
+        pipeline: spec.pipeline,
+        mains: spec.mains,
+        prior: spec.prior,
     };
     let (id, trained) = train_sessions(state, req).await?;
     let at_chance = [&trained.report.imagery, &trained.report.jaw]
@@ -275,7 +281,10 @@ async fn train_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), 
 
 /// The train step an accept step accepts: the nearest one before it.
 fn train_before(s: &StudyMsg, i: usize) -> Option<&StudyStepMsg> {
-    s.steps[..i].iter().rev().find(|st| st.spec.kind == "train")
+    s.steps[..i]
+        .iter()
+        .rev()
+        .find(|st| st.spec.kind == StudyStepKind::Train)
 }
 
 async fn accept_step(

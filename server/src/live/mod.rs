@@ -43,7 +43,10 @@ use tokio_util::sync::CancellationToken;
 
 use crate::journal::Entry;
 use crate::record::{self, Manifest, RecMsg, Recorder, SessionSpec};
-use crate::wire::{self, LoopMsg, ServerMsg, SessionMsg, StartSessionRequest, StateFrame};
+use crate::wire::{
+    self, Closed, LoopMsg, ServerMsg, SessionKind, SessionMsg, Setpoints, StartSessionRequest,
+    StateFrame,
+};
 
 /// Why a session request was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -16,7 +16,7 @@ impl ControlLoop {
     pub(super) fn session_msg(&self) -> Option<SessionMsg> {
         self.session.as_ref().map(|s| SessionMsg {
             folder: s.manifest.folder.clone(),
-            kind: s.kind.clone(),
+            kind: s.kind,
             started_secs: s.manifest.t0_engine_secs,
             eeg_samples: s.recorder.as_ref().map_or(0, Recorder::eeg_samples),
         })

@@ -5,7 +5,7 @@ use super::*;
 
 pub(super) struct ActiveSession {
     pub(super) recorder: Option<Recorder>,
-    pub(super) kind: String,
+    pub(super) kind: SessionKind,
     pub(super) protocol: String,
     pub(super) manifest: Manifest,
     /// The simulated push button of an ADL session with the simulated robot.
@@ -65,19 +65,10 @@ impl ControlLoop {
         {
             return Err(bad(format!("duration_secs must be positive, got {d}")));
         }
-        if let Some(other) = req
-            .setpoints
-            .as_deref()
-            .filter(|s| !matches!(*s, "paper" | "random"))
-        {
-            return Err(bad(format!(
-                "setpoints: use \"paper\" or \"random\", got {other:?}"
-            )));
-        }
         let steps = || -> Result<Vec<_>, SessionError> {
-            match req.setpoints.as_deref().unwrap_or("paper") {
-                "paper" => Ok(paper_sequence(step_secs)),
-                "random" => {
+            match req.setpoints.unwrap_or_default() {
+                Setpoints::Paper => Ok(paper_sequence(step_secs)),
+                Setpoints::Random => {
                     let params = &self.engine.config().params;
                     let model = self.engine.model();
                     let phi_max = params.phi_max_rad[0];
@@ -91,24 +82,21 @@ impl ControlLoop {
                         .map(|s| [s.pose.x_m, s.pose.y_m])
                     }))
                 }
-                other => Err(bad(format!(
-                    "setpoints: use \"paper\" or \"random\", got {other:?}"
-                ))),
             }
         };
-        match req.kind.as_str() {
-            "imagery_calibration" => graz(GrazKind::Imagery),
-            "jaw_calibration" => graz(GrazKind::Jaw),
-            "free_control" => Ok(Protocol::FreeControl),
-            "setpoint_regulation" => Ok(Protocol::Setpoint {
+        match req.kind {
+            SessionKind::ImageryCalibration => graz(GrazKind::Imagery),
+            SessionKind::JawCalibration => graz(GrazKind::Jaw),
+            SessionKind::FreeControl => Ok(Protocol::FreeControl),
+            SessionKind::SetpointRegulation => Ok(Protocol::Setpoint {
                 steps: steps()?,
                 privileged: false,
             }),
-            "privileged_baseline" => Ok(Protocol::Setpoint {
+            SessionKind::PrivilegedBaseline => Ok(Protocol::Setpoint {
                 steps: steps()?,
                 privileged: true,
             }),
-            "adl_task" => {
+            SessionKind::AdlTask => {
                 let duration_secs = req.duration_secs.unwrap_or(120.0);
                 Ok(AdlTask {
                     duration_secs,
@@ -116,10 +104,6 @@ impl ControlLoop {
                 }
                 .protocol())
             }
-            other => Err(bad(format!(
-                "unknown session kind {other:?}: use imagery_calibration, jaw_calibration, \
-                 free_control, setpoint_regulation, privileged_baseline or adl_task"
-            ))),
         }
     }
 
@@ -139,7 +123,7 @@ impl ControlLoop {
             .decoder_model()
             .and_then(|m| serde_json::to_string_pretty(m).ok());
         let spec = SessionSpec {
-            kind: req.kind.clone(),
+            kind: req.kind.name(),
             note: req.note.clone(),
             settings: serde_json::json!({
                 "request": req,
@@ -178,7 +162,7 @@ impl ControlLoop {
         let manifest = recorder
             .as_ref()
             .and_then(|r| Manifest::read(r.folder()).ok())
-            .unwrap_or_else(|| placeholder_manifest(&folder, &req.kind));
+            .unwrap_or_else(|| placeholder_manifest(&folder, &req.kind.name()));
         // The button exists only in the simulated world; on the rig it is the real object.
         let button = (protocol_name == "adl_task" && self.world.is_some())
             .then(|| ButtonTask::new(ButtonConfig::default(), t).map(LiveButton))

@@ -130,7 +130,8 @@ pub struct StartSessionRequest {
     /// `imagery_calibration`, `jaw_calibration`, `free_control`, `setpoint_regulation`,
     /// `privileged_baseline` or `adl_task`.
     #[schema(schema_with = session_kind_schema)]
-    pub kind: String,
+    #[serde(deserialize_with = "names::one")]
+    pub kind: SessionKind,
     /// Free text stored in the manifest (participant code, remarks).
     pub note: Option<String>,
     /// Calibration: trials per class, 2..=500 (default: `[calibration] trials_per_class`).
@@ -142,7 +143,8 @@ pub struct StartSessionRequest {
     pub seed: Option<u64>,
     /// Setpoint runs: `paper` (the original nine, default) or `random`.
     #[schema(schema_with = setpoints_schema)]
-    pub setpoints: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub setpoints: Option<Setpoints>,
     /// Setpoint runs: seconds per step, in [1, 3600] (default 60).
     #[schema(minimum = 1.0, maximum = 3600.0)]
     pub step_secs: Option<f64>,
@@ -195,22 +197,23 @@ pub struct TrainRequest {
     /// `plain` (OpenViBE-like LDA, default) or `shrinkage` (Ledoit–Wolf): the paper
     /// pipeline's LDA.
     #[schema(schema_with = lda_schema)]
-    pub lda: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub lda: Option<Lda>,
     /// `paper` (default), `riemann`, `auto` (chosen per participant by nested CV) or
     /// `shrinkage`. Removing ICA components (`ica_remove`) needs `paper` or `shrinkage`.
     #[schema(schema_with = pipeline_schema)]
-    #[serde(default)]
-    pub pipeline: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub pipeline: Option<PipelineChoice>,
     /// Mains notch: `auto` (default: the line found in the calibration EEG, none if neither
     /// 50 nor 60 Hz stands out), `50`, `60` or `off`.
     #[schema(schema_with = mains_schema)]
-    #[serde(default)]
-    pub mains: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub mains: Option<Mains>,
     /// Class priors of every LDA: `balanced` (½ each, default) or `empirical` (the
     /// calibration's class shares).
     #[schema(schema_with = prior_schema)]
-    #[serde(default)]
-    pub prior: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub prior: Option<ClassPrior>,
 }
 
 /// A training result waiting for the operator's decision.

@@ -1,7 +1,10 @@
 //! Schemas serde's types cannot say themselves: the OpenAPI document must refuse exactly what
 //! the server refuses.
 
+use softbci_core::decode::{ClassPrior, PipelineChoice};
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
+
+use super::names::{Closed, Lda, Mains, SessionKind, Setpoints};
 
 fn number_pair() -> ArrayBuilder {
     ArrayBuilder::new()
@@ -33,17 +36,14 @@ pub(super) fn damping_matrix_schema() -> utoipa::openapi::Array {
     )
 }
 
-pub(super) fn string_enum(
-    values: &[&str],
-    nullable: bool,
-    description: &str,
-) -> utoipa::openapi::Object {
+/// A string that is one of `T`'s names (or null, if `nullable`).
+pub(super) fn string_enum<T: Closed>(nullable: bool, description: &str) -> utoipa::openapi::Object {
     let ty = if nullable {
         SchemaType::from_iter([Type::String, Type::Null])
     } else {
         SchemaType::Type(Type::String)
     };
-    let mut values: Vec<serde_json::Value> = values.iter().map(|v| (*v).into()).collect();
+    let mut values: Vec<serde_json::Value> = T::names().into_iter().map(Into::into).collect();
     if nullable {
         values.push(serde_json::Value::Null);
     }
@@ -54,62 +54,41 @@ pub(super) fn string_enum(
         .build()
 }
 
-/// The session kinds `POST /api/sessions` starts.
-pub const SESSION_KINDS: [&str; 6] = [
-    "imagery_calibration",
-    "jaw_calibration",
-    "free_control",
-    "setpoint_regulation",
-    "privileged_baseline",
-    "adl_task",
-];
-
 pub(super) fn session_kind_schema() -> utoipa::openapi::Object {
-    string_enum(&SESSION_KINDS, false, "Session kind.")
+    string_enum::<SessionKind>(false, "Session kind.")
 }
 
 pub(super) fn setpoints_schema() -> utoipa::openapi::Object {
-    string_enum(
-        &["paper", "random"],
+    string_enum::<Setpoints>(
         true,
         "Setpoint runs: `paper` (the original nine, default) or `random`.",
     )
 }
 
 pub(super) fn lda_schema() -> utoipa::openapi::Object {
-    string_enum(
-        &["plain", "shrinkage"],
+    string_enum::<Lda>(
         true,
         "`plain` (OpenViBE-like LDA, default) or `shrinkage` (Ledoit–Wolf).",
     )
 }
 
-/// The class-prior names `POST /api/train` and study train steps accept.
-pub const PRIOR_NAMES: [&str; 2] = ["balanced", "empirical"];
-
 pub(super) fn prior_schema() -> utoipa::openapi::Object {
-    string_enum(
-        &PRIOR_NAMES,
+    string_enum::<ClassPrior>(
         true,
         "Class priors of the LDAs: `balanced` (½ each, default) or `empirical` (the calibration's \
          class shares, as OpenViBE and scikit-learn fit).",
     )
 }
 
-/// The pipeline names `POST /api/train` accepts.
-pub const PIPELINE_NAMES: [&str; 4] = ["paper", "riemann", "auto", "shrinkage"];
-
 pub(super) fn pipeline_schema() -> utoipa::openapi::Object {
-    string_enum(
-        &PIPELINE_NAMES,
+    string_enum::<PipelineChoice>(
         true,
         "`paper` (default), `riemann`, `auto` (chosen per participant by nested CV) or `shrinkage`.",
     )
 }
 
 pub(super) fn mains_schema() -> utoipa::openapi::Object {
-    string_enum(
-        &["auto", "50", "60", "off"],
+    string_enum::<Mains>(
         true,
         "Mains notch: `auto` (default: detected in the calibration EEG), `50`, `60` or `off`.",
     )

@@ -280,7 +280,9 @@ pub struct SessionMsg {
     /// Folder name under the recordings folder.
     pub folder: String,
     /// Session kind.
-    pub kind: String,
+    #[schema(value_type = String)]
+    #[serde(deserialize_with = "names::one")]
+    pub kind: SessionKind,
     /// Start, s (engine clock).
     pub started_secs: f64,
     /// EEG samples written.

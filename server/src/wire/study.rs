@@ -2,21 +2,8 @@
 
 use super::*;
 
-/// The step kinds of a study: the session kinds, `train` and `accept`.
-pub const STUDY_STEP_KINDS: [&str; 8] = [
-    "imagery_calibration",
-    "jaw_calibration",
-    "free_control",
-    "setpoint_regulation",
-    "privileged_baseline",
-    "adl_task",
-    "train",
-    "accept",
-];
-
 fn study_step_kind_schema() -> utoipa::openapi::Object {
-    string_enum(
-        &STUDY_STEP_KINDS,
+    string_enum::<StudyStepKind>(
         false,
         "A session kind (the step records one session), `train` (trains the decoder from the \
          study's calibration steps) or `accept` (uses that training online, after its go/no-go).",
@@ -33,7 +20,8 @@ pub struct StudyStepSpec {
     pub id: String,
     /// What the step does.
     #[schema(schema_with = study_step_kind_schema)]
-    pub kind: String,
+    #[serde(deserialize_with = "names::one")]
+    pub kind: StudyStepKind,
     /// Calibration steps: trials per class, 2..=500 (default: `[calibration] trials_per_class`).
     #[schema(minimum = 2, maximum = 500)]
     #[serde(default, deserialize_with = "integral::option")]
@@ -43,8 +31,8 @@ pub struct StudyStepSpec {
     pub seed: Option<u64>,
     /// Setpoint steps: `paper` (default) or `random`.
     #[schema(schema_with = setpoints_schema)]
-    #[serde(default)]
-    pub setpoints: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub setpoints: Option<Setpoints>,
     /// Setpoint steps: seconds per setpoint, in [1, 3600] (default 60).
     #[schema(minimum = 1.0, maximum = 3600.0)]
     #[serde(default)]
@@ -55,20 +43,20 @@ pub struct StudyStepSpec {
     pub duration_secs: Option<f64>,
     /// Train steps: the pipeline (as `POST /api/train`).
     #[schema(schema_with = pipeline_schema)]
-    #[serde(default)]
-    pub pipeline: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub pipeline: Option<PipelineChoice>,
     /// Train steps: the paper pipeline's LDA.
     #[schema(schema_with = lda_schema)]
-    #[serde(default)]
-    pub lda: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub lda: Option<Lda>,
     /// Train steps: the mains notch.
     #[schema(schema_with = mains_schema)]
-    #[serde(default)]
-    pub mains: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub mains: Option<Mains>,
     /// Train steps: the LDAs' class priors.
     #[schema(schema_with = prior_schema)]
-    #[serde(default)]
-    pub prior: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub prior: Option<ClassPrior>,
 }
 
 /// `POST /api/study`: start a study for a participant.
