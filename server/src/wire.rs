@@ -2,8 +2,10 @@
 //! change both together.
 //!
 //! Field names carry their units (`_m`, `_rad`, `_secs`, `_ms`, `_n_per_m`); messages pushed on
-//! the WebSocket are tagged by `"type"`. Core types are converted here, never serialized to the
-//! browser directly, so a refactor inside `softbci-core` cannot silently change the protocol.
+//! the WebSocket are tagged by `"type"`. Core structs are converted here, never serialized to
+//! the browser directly, so a refactor inside `softbci-core` cannot silently change the
+//! protocol; a core enum whose serde names are the protocol's (the axis, a hold, a class prior)
+//! appears as itself, its names pinned by the tests of `wire::names`.
 
 // The preset schema states θ⊥'s bounds as 2π written out: utoipa's `minimum`/`maximum` take
 // a literal, and its generated code is where clippy sees the approximate constant.

@@ -27,7 +27,7 @@ impl From<&Marker> for MarkerMsg {
                 GrazEvent::Fixation { trial } => ("fixation", json!({ "trial": trial })),
                 GrazEvent::Beep { trial } => ("beep", json!({ "trial": trial })),
                 GrazEvent::Cue { trial, class } => {
-                    ("cue", json!({ "trial": trial, "class": cue_name(*class) }))
+                    ("cue", json!({ "trial": trial, "class": class }))
                 }
                 GrazEvent::CueOff { trial } => ("cue_off", json!({ "trial": trial })),
                 GrazEvent::TrialEnd { trial } => ("trial_end", json!({ "trial": trial })),
@@ -42,10 +42,9 @@ impl From<&Marker> for MarkerMsg {
                 "step_started",
                 json!({ "index": index, "setpoint_m": setpoint_m }),
             ),
-            MarkerKind::AxisChanged { axis, by_jaw } => (
-                "axis_changed",
-                json!({ "axis": axis_name(*axis), "by_jaw": by_jaw }),
-            ),
+            MarkerKind::AxisChanged { axis, by_jaw } => {
+                ("axis_changed", json!({ "axis": axis, "by_jaw": by_jaw }))
+            }
             MarkerKind::EStop => ("estop", json!({})),
             MarkerKind::Resumed => ("resumed", json!({})),
             MarkerKind::Fault { source, message } => (
@@ -93,7 +92,7 @@ pub fn annotation_text(kind: &MarkerKind) -> String {
             )
         }
         MarkerKind::StepStarted { index, .. } => format!("setpoint/step/{index}"),
-        MarkerKind::AxisChanged { axis, .. } => format!("axis/{}", axis_name(*axis)),
+        MarkerKind::AxisChanged { axis, .. } => format!("axis/{}", axis.name()),
         MarkerKind::EStop => "estop".into(),
         MarkerKind::Resumed => "resume".into(),
         MarkerKind::Fault { source, .. } => {

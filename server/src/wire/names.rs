@@ -210,6 +210,11 @@ impl Closed for Mains {
     const ALL: &'static [Self] = &[Self::Auto, Self::Hz50, Self::Hz60, Self::Off];
 }
 
+impl Closed for Axis {
+    const WHAT: &'static str = "axis";
+    const ALL: &'static [Self] = &[Self::X, Self::Y];
+}
+
 impl Closed for ClassPrior {
     const WHAT: &'static str = "prior";
     const ALL: &'static [Self] = &[Self::Balanced, Self::Empirical];
@@ -218,4 +223,81 @@ impl Closed for ClassPrior {
 impl Closed for PipelineChoice {
     const WHAT: &'static str = "pipeline";
     const ALL: &'static [Self] = &[Self::Paper, Self::Riemann, Self::Auto, Self::Shrinkage];
+}
+
+#[cfg(test)]
+mod tests {
+    use softbci_core::bmi::NoMotion;
+    use softbci_core::engine::HoldKind;
+    use softbci_core::experiment::graz::CueClass;
+    use softbci_core::quality::QualityStatus;
+
+    use super::*;
+
+    fn names<T: Serialize>(all: &[T]) -> Vec<String> {
+        all.iter()
+            .map(|v| {
+                serde_json::to_value(v)
+                    .unwrap()
+                    .as_str()
+                    .unwrap()
+                    .to_owned()
+            })
+            .collect()
+    }
+
+    /// The core enums the wire uses as themselves: a rename in core fails here, not in a browser.
+    #[test]
+    fn core_enums_on_the_wire_keep_the_protocols_names() {
+        assert_eq!(Axis::names(), ["x", "y"]);
+        assert_eq!(ClassPrior::names(), ["balanced", "empirical"]);
+        assert_eq!(
+            PipelineChoice::names(),
+            ["paper", "riemann", "auto", "shrinkage"]
+        );
+        assert_eq!(names(&HoldKind::ALL), ["no_eeg", "no_labels", "no_pose"]);
+        for k in HoldKind::ALL {
+            assert_eq!(names(&[k]), [k.as_str()]);
+        }
+        assert_eq!(
+            names(&[
+                CueClass::Rest,
+                CueClass::Imagery,
+                CueClass::Relax,
+                CueClass::Clench
+            ]),
+            ["rest", "imagery", "relax", "clench"]
+        );
+        assert_eq!(
+            names(&[
+                QualityStatus::Unknown,
+                QualityStatus::Good,
+                QualityStatus::Warn,
+                QualityStatus::Bad
+            ]),
+            ["unknown", "good", "warn", "bad"]
+        );
+        assert_eq!(
+            names(&[
+                NoMotion::Clenching,
+                NoMotion::DeadBand,
+                NoMotion::AtWorkspaceBoundary
+            ]),
+            ["clenching", "dead_band", "at_workspace_boundary"]
+        );
+    }
+
+    #[test]
+    fn a_name_parses_exactly_and_a_refusal_lists_every_name() {
+        for k in StudyStepKind::ALL {
+            assert_eq!(StudyStepKind::parse(&k.name()), Ok(*k));
+        }
+        assert_eq!(Mains::parse("50"), Ok(Mains::Hz50));
+        assert_eq!(
+            SessionKind::parse("FREE_CONTROL").unwrap_err(),
+            "unknown session kind \"FREE_CONTROL\": use imagery_calibration, jaw_calibration, \
+             free_control, setpoint_regulation, privileged_baseline, adl_task"
+        );
+        assert!(<PipelineChoice as Closed>::parse("riemannian").is_err());
+    }
 }

@@ -171,7 +171,8 @@ pub struct QualityMsg {
     /// Railing.
     pub railing: bool,
     /// `unknown`, `good`, `warn`, `bad`.
-    pub status: String,
+    #[schema(value_type = String)]
+    pub status: QualityStatus,
 }
 
 impl From<&ChannelQuality> for QualityMsg {
@@ -182,13 +183,7 @@ impl From<&ChannelQuality> for QualityMsg {
             emg_uv: q.emg_uv,
             flat: q.flat,
             railing: q.railing,
-            status: match q.status {
-                QualityStatus::Unknown => "unknown",
-                QualityStatus::Good => "good",
-                QualityStatus::Warn => "warn",
-                QualityStatus::Bad => "bad",
-            }
-            .into(),
+            status: q.status,
         }
     }
 }
@@ -210,9 +205,27 @@ pub struct ProtocolMsg {
     /// Whole length, s (0 for open-ended).
     pub duration_secs: f64,
     /// What the cue page shows now: `fixation`, `beep`, `cue`, `imagery`, `rest`.
-    pub cue_phase: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub cue_phase: Option<CuePhase>,
     /// Cued class: `rest`, `imagery`, `relax`, `clench`.
-    pub cue_class: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub cue_class: Option<CueClass>,
+}
+
+/// What the cue page shows during a Graz trial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CuePhase {
+    /// The fixation cross.
+    Fixation,
+    /// The beep.
+    Beep,
+    /// The cue.
+    Cue,
+    /// Imagery after the cue.
+    Imagery,
+    /// The pause between trials.
+    Rest,
 }
 
 /// Controller internals of the last tick.
@@ -308,7 +321,8 @@ pub struct StateFrame {
     /// Robot-side mode.
     pub mode: ModeMsg,
     /// Attractor holds: `no_eeg`, `no_labels`, `no_pose`.
-    pub holds: Vec<String>,
+    #[schema(value_type = Vec<String>)]
+    pub holds: Vec<HoldKind>,
     /// Running protocol.
     pub protocol: Option<ProtocolMsg>,
     /// Robot shape (when measured).
@@ -318,7 +332,8 @@ pub struct StateFrame {
     /// Goal shown to the participant, m.
     pub goal_m: Option<[f64; 2]>,
     /// Active axis, `x` or `y`.
-    pub axis: String,
+    #[schema(value_type = String)]
+    pub axis: Axis,
     /// q.
     pub q: Option<[f64; 3]>,
     /// q̇.
@@ -336,7 +351,8 @@ pub struct StateFrame {
     /// Clench fraction of the jaw history.
     pub clench_fraction: f64,
     /// Why the last label did not move the attractor.
-    pub no_motion: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub no_motion: Option<NoMotion>,
     /// Keyboard control on.
     pub keyboard: bool,
     /// A decoder is loaded.
@@ -405,24 +421,6 @@ pub struct AdlMsg {
     pub max_attractor_offset_spraying_m: f64,
 }
 
-pub(super) fn axis_name(a: Axis) -> String {
-    match a {
-        Axis::X => "x",
-        Axis::Y => "y",
-    }
-    .into()
-}
-
-pub(super) fn cue_name(c: CueClass) -> String {
-    match c {
-        CueClass::Rest => "rest",
-        CueClass::Imagery => "imagery",
-        CueClass::Relax => "relax",
-        CueClass::Clench => "clench",
-    }
-    .into()
-}
-
 impl StateFrame {
     /// Builds the frame from the Engine's snapshot (and the robot shape from its model).
     pub fn from_snapshot(
@@ -438,16 +436,15 @@ impl StateFrame {
         let holds = HoldKind::ALL
             .into_iter()
             .filter(|&k| s.holds.get(k))
-            .map(|k| k.as_str().to_owned())
             .collect();
         let protocol = s.protocol.as_ref().map(|p| {
             let (phase, class) = match p.graz_event {
-                Some(GrazEvent::Fixation { .. }) => (Some("fixation"), None),
-                Some(GrazEvent::Beep { .. }) => (Some("beep"), None),
-                Some(GrazEvent::Cue { class, .. }) => (Some("cue"), Some(class)),
-                Some(GrazEvent::CueOff { .. }) => (Some("imagery"), p.cue.or(None)),
+                Some(GrazEvent::Fixation { .. }) => (Some(CuePhase::Fixation), None),
+                Some(GrazEvent::Beep { .. }) => (Some(CuePhase::Beep), None),
+                Some(GrazEvent::Cue { class, .. }) => (Some(CuePhase::Cue), Some(class)),
+                Some(GrazEvent::CueOff { .. }) => (Some(CuePhase::Imagery), p.cue.or(None)),
                 Some(GrazEvent::TrialEnd { .. }) | Some(GrazEvent::RunStart) => {
-                    (Some("rest"), None)
+                    (Some(CuePhase::Rest), None)
                 }
                 Some(GrazEvent::RunEnd) | None => (None, None),
             };
@@ -458,8 +455,8 @@ impl StateFrame {
                 total: p.total,
                 in_step_secs: p.in_step_secs,
                 duration_secs: p.duration_secs,
-                cue_phase: phase.map(str::to_owned),
-                cue_class: class.map(cue_name),
+                cue_phase: phase,
+                cue_class: class,
             }
         });
         Self {
@@ -470,7 +467,7 @@ impl StateFrame {
             robot,
             attractor_m: s.attractor_m,
             goal_m: s.goal_m,
-            axis: axis_name(s.axis),
+            axis: s.axis,
             q: s.q,
             q_dot: s.q_dot,
             phi_cmd_rad: s.phi_cmd_rad,
@@ -479,14 +476,7 @@ impl StateFrame {
             imagery: s.imagery.as_ref().map(LabelMsg::from),
             jaw: s.jaw.as_ref().map(LabelMsg::from),
             clench_fraction: s.clench_fraction,
-            no_motion: s.last_no_motion.map(|n| {
-                match n {
-                    NoMotion::Clenching => "clenching",
-                    NoMotion::DeadBand => "dead_band",
-                    NoMotion::AtWorkspaceBoundary => "at_workspace_boundary",
-                }
-                .into()
-            }),
+            no_motion: s.last_no_motion,
             keyboard: s.keyboard,
             decoding: s.decoding,
             control: s.control.as_ref().map(|c| ControlMsg {
