@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::record::{Manifest, UtcTime};
-use crate::wire::{Closed, SessionKind, StudyMsg, StudyStepKind, StudyStepMsg, StudyStepSpec};
+use crate::wire::{
+    Closed, SessionKind, StepStatus, StudyMsg, StudyStepKind, StudyStepMsg, StudyStepSpec,
+};
 
 /// A protocol: its name and ordered steps.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -156,18 +158,6 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
     Ok(())
 }
 
-/// Step states.
-pub mod status {
-    /// Not run yet (or its session was cut short).
-    pub const PENDING: &str = "pending";
-    /// Its session is recording.
-    pub const RUNNING: &str = "running";
-    /// Done.
-    pub const DONE: &str = "done";
-    /// Skipped, with a reason.
-    pub const SKIPPED: &str = "skipped";
-}
-
 /// A new study (every step pending).
 pub fn new_study(id: String, participant: String, protocol: StudyProtocol) -> StudyMsg {
     let mut s = StudyMsg {
@@ -180,7 +170,7 @@ pub fn new_study(id: String, participant: String, protocol: StudyProtocol) -> St
             .into_iter()
             .map(|spec| StudyStepMsg {
                 spec,
-                status: status::PENDING.into(),
+                status: StepStatus::Pending,
                 sessions: Vec::new(),
                 training_id: None,
                 meets_paper_thresholds: None,
@@ -200,10 +190,7 @@ pub fn new_study(id: String, participant: String, protocol: StudyProtocol) -> St
 
 /// Recomputes `next` and `complete` from the steps.
 pub fn update_next(s: &mut StudyMsg) {
-    s.next = s
-        .steps
-        .iter()
-        .position(|st| st.status != status::DONE && st.status != status::SKIPPED);
+    s.next = s.steps.iter().position(|st| !st.status.is_finished());
     s.complete = s.next.is_none();
 }
 
@@ -214,11 +201,11 @@ pub fn update_next(s: &mut StudyMsg) {
 pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> bool {
     let mut changed = false;
     for st in &mut s.steps {
-        if st.status != status::RUNNING {
+        if st.status != StepStatus::Running {
             continue;
         }
         let Some(folder) = st.sessions.last().cloned() else {
-            st.status = status::PENDING.into();
+            st.status = StepStatus::Pending;
             changed = true;
             continue;
         };
@@ -229,7 +216,7 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
             // Still being closed (or just opened, before the state names it): still running.
             Ok(m) if m.status == "recording" => {}
             Ok(m) if m.status == "complete" => {
-                st.status = status::DONE.into();
+                st.status = StepStatus::Done;
                 st.finished_utc = Some(m.ended_utc.unwrap_or_else(|| UtcTime::now().rfc3339()));
                 st.note = None;
                 changed = true;
@@ -239,7 +226,7 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
                     Ok(m) => format!("ended {}", m.status),
                     Err(_) => "has no readable manifest".into(),
                 };
-                st.status = status::PENDING.into();
+                st.status = StepStatus::Pending;
                 st.note = Some(format!("session {folder} {why}: run the step again"));
                 changed = true;
             }
@@ -257,20 +244,16 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
 pub fn forget_trainings(s: &mut StudyMsg) -> bool {
     let mut changed = false;
     for i in 0..s.steps.len() {
-        if s.steps[i].spec.kind != StudyStepKind::Train || s.steps[i].status != status::DONE {
+        if s.steps[i].spec.kind != StudyStepKind::Train || s.steps[i].status != StepStatus::Done {
             continue;
         }
         let accept_pending = s.steps[i + 1..]
             .iter()
             .take_while(|st| st.spec.kind != StudyStepKind::Train)
-            .any(|st| {
-                st.spec.kind == StudyStepKind::Accept
-                    && st.status != status::DONE
-                    && st.status != status::SKIPPED
-            });
+            .any(|st| st.spec.kind == StudyStepKind::Accept && !st.status.is_finished());
         if accept_pending {
             let st = &mut s.steps[i];
-            st.status = status::PENDING.into();
+            st.status = StepStatus::Pending;
             st.note = Some(format!(
                 "the console restarted before {} was accepted: train again (the calibration \
                  sessions are kept)",
@@ -550,8 +533,8 @@ mod tests {
             ],
         };
         let mut s = new_study("x".into(), "P01".into(), protocol);
-        s.steps[0].status = status::DONE.into();
-        s.steps[1].status = status::DONE.into();
+        s.steps[0].status = StepStatus::Done;
+        s.steps[1].status = StepStatus::Done;
         s.steps[1].training_id = Some("training-1".into());
         update_next(&mut s);
         assert_eq!(s.next, Some(2));
@@ -559,8 +542,8 @@ mod tests {
         assert_eq!(s.next, Some(1));
         assert_eq!(s.steps[1].training_id, None);
         // Once accepted, the training stays done.
-        s.steps[1].status = status::DONE.into();
-        s.steps[2].status = status::DONE.into();
+        s.steps[1].status = StepStatus::Done;
+        s.steps[2].status = StepStatus::Done;
         update_next(&mut s);
         assert!(!forget_trainings(&mut s));
         assert!(s.complete);

@@ -13,10 +13,10 @@ use super::error::{ApiError, ErrorBody};
 use super::extract::{ApiJson, Operator};
 use crate::live::Request;
 use crate::record::StudyRef;
-use crate::study::{self, StudyProtocol, status};
+use crate::study::{self, StudyProtocol};
 use crate::wire::{
-    self, SessionKind, StartStudyRequest, StudyMsg, StudyNextRequest, StudySkipRequest,
-    StudyStepKind, StudyStepMsg,
+    self, Closed, Go, SessionKind, StartStudyRequest, StepStatus, StudyMsg, StudyNextRequest,
+    StudySkipRequest, StudyStepKind, StudyStepMsg,
 };
 
 fn save(state: &AppState, s: &StudyMsg) -> Result<(), ApiError> {
@@ -129,7 +129,7 @@ fn next_step<'a>(s: &'a mut StudyMsg, named: &str) -> Result<(usize, &'a mut Stu
         let done: Vec<&str> = s
             .steps
             .iter()
-            .filter(|st| st.status == status::DONE || st.status == status::SKIPPED)
+            .filter(|st| st.status.is_finished())
             .map(|st| st.spec.id.as_str())
             .collect();
         let what = if s.steps.iter().any(|st| st.spec.id == named) {
@@ -147,7 +147,7 @@ fn next_step<'a>(s: &'a mut StudyMsg, named: &str) -> Result<(usize, &'a mut Stu
             }
         )));
     }
-    if next.status == status::RUNNING {
+    if next.status == StepStatus::Running {
         return Err(ApiError::Conflict(format!(
             "step {named:?} is running (session {}); it is done when its session ends",
             next.sessions.last().map_or("?", String::as_str)
@@ -222,7 +222,7 @@ async fn session_step(
         .map_err(|_| ApiError::Unavailable)?;
     let manifest = rx.await.map_err(|_| ApiError::Unavailable)??;
     let st = &mut s.steps[i];
-    st.status = status::RUNNING.into();
+    st.status = StepStatus::Running;
     st.sessions.push(manifest.folder);
     st.note = None;
     Ok(())
@@ -233,7 +233,7 @@ fn calibration_sessions(s: &StudyMsg, i: usize) -> (Vec<String>, Vec<String>) {
     let mut imagery = Vec::new();
     let mut jaw = Vec::new();
     for st in &s.steps[..i] {
-        let Some(f) = st.sessions.last().filter(|_| st.status == status::DONE) else {
+        let Some(f) = st.sessions.last().filter(|_| st.status == StepStatus::Done) else {
             continue;
         };
         match st.spec.kind {
@@ -270,10 +270,10 @@ async fn train_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), 
         .flatten()
         .any(|c| c.at_chance);
     let st = &mut s.steps[i];
-    st.status = status::DONE.into();
+    st.status = StepStatus::Done;
     st.training_id = Some(id);
     st.meets_paper_thresholds = Some(trained.meets_paper_thresholds);
-    st.go = Some(if at_chance { "no-go" } else { "go" }.into());
+    st.go = Some(if at_chance { Go::NoGo } else { Go::Go });
     st.note = None;
     st.finished_utc = Some(crate::record::UtcTime::now().rfc3339());
     Ok(())
@@ -299,14 +299,15 @@ async fn accept_step(
     let Some(id) = train
         .training_id
         .clone()
-        .filter(|_| train.status == status::DONE)
+        .filter(|_| train.status == StepStatus::Done)
     else {
         return Err(ApiError::Conflict(format!(
             "step {step_id:?}: nothing to accept (step {:?} is {})",
-            train.spec.id, train.status
+            train.spec.id,
+            train.status.name()
         )));
     };
-    let no_go = train.go.as_deref() == Some("no-go");
+    let no_go = train.go == Some(Go::NoGo);
     if no_go && !anyway {
         return Err(ApiError::Conflict(format!(
             "step {step_id:?}: the training {id} is a no-go (a classifier is at chance); \
@@ -320,7 +321,7 @@ async fn accept_step(
     })?;
     use_training(state, &id, &trained).await?;
     let st = &mut s.steps[i];
-    st.status = status::DONE.into();
+    st.status = StepStatus::Done;
     st.training_id = Some(id);
     st.accepted_anyway = Some(no_go);
     st.note = None;
@@ -349,7 +350,7 @@ pub(super) async fn skip(
     let (i, s) = next_step(current_study(&state, &mut current)?, &req.step)?;
     let mut updated = s.clone();
     let st = &mut updated.steps[i];
-    st.status = status::SKIPPED.into();
+    st.status = StepStatus::Skipped;
     st.skip_reason = Some(req.reason);
     st.finished_utc = Some(crate::record::UtcTime::now().rfc3339());
     Ok(Json(commit(&state, s, updated)?))

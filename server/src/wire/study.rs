@@ -116,7 +116,8 @@ pub struct StudyStepMsg {
     /// What the step runs.
     pub spec: StudyStepSpec,
     /// `pending`, `running` (its session records), `done` or `skipped`.
-    pub status: String,
+    #[schema(value_type = String)]
+    pub status: StepStatus,
     /// Session folders recorded for this step, oldest first (an attempt cut short stays
     /// listed; the last one is the step's session once done).
     pub sessions: Vec<String>,
@@ -125,7 +126,8 @@ pub struct StudyStepMsg {
     /// Train steps: the paper's thresholds met.
     pub meets_paper_thresholds: Option<bool>,
     /// Train steps: the go/no-go: `go`, or `no-go` when a classifier is at chance.
-    pub go: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub go: Option<Go>,
     /// Accept steps: accepted although the go/no-go said no-go.
     pub accepted_anyway: Option<bool>,
     /// Skipped steps: the experimenter's reason.
@@ -134,6 +136,44 @@ pub struct StudyStepMsg {
     pub note: Option<String>,
     /// When it was done or skipped, RFC 3339 UTC.
     pub finished_utc: Option<String>,
+}
+
+/// Where a study step stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepStatus {
+    /// Not run yet (or its session was cut short).
+    #[default]
+    Pending,
+    /// Its session is recording.
+    Running,
+    /// Done.
+    Done,
+    /// Skipped, with a reason.
+    Skipped,
+}
+
+impl Closed for StepStatus {
+    const WHAT: &'static str = "status";
+    const ALL: &'static [Self] = &[Self::Pending, Self::Running, Self::Done, Self::Skipped];
+}
+
+impl StepStatus {
+    /// Done or skipped: the study has moved past it.
+    pub fn is_finished(self) -> bool {
+        matches!(self, Self::Done | Self::Skipped)
+    }
+}
+
+/// A train step's go/no-go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Go {
+    /// Every classifier above chance.
+    #[serde(rename = "go")]
+    Go,
+    /// A classifier at chance.
+    #[serde(rename = "no-go")]
+    NoGo,
 }
 
 /// A study: one participant's sessions along a protocol.
