@@ -142,7 +142,7 @@ impl Entry {
                 let msg = MarkerMsg::from(m);
                 Self::Marker {
                     t_secs: m.t_secs,
-                    kind: msg.kind,
+                    kind: crate::wire::name_of(&msg.kind),
                     text: msg.text,
                     detail: msg.detail,
                 }

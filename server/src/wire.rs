@@ -31,7 +31,7 @@ mod state;
 mod study;
 
 pub use marker::*;
-pub use names::{Closed, Lda, Mains, SessionKind, Setpoints, StudyStepKind};
+pub use names::{Closed, Lda, Mains, SessionKind, Setpoints, StudyStepKind, name_of};
 pub use presets::*;
 pub use requests::*;
 pub use scene::*;

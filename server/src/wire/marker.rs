@@ -11,11 +11,62 @@ pub struct MarkerMsg {
     /// `protocol_started`, `protocol_ended`, `step_started`, `axis_changed`, `estop`, `resumed`,
     /// `fault`, `gains_changed`, `planner_changed`, `decoder`, `hold`, `preset_changed`,
     /// `preset_lock`, `presets_edited`, `contact`).
-    pub kind: String,
+    #[schema(value_type = String)]
+    pub kind: MarkerName,
     /// Annotation text as written to the EDF+ recording.
     pub text: String,
     /// Details (class, index, setpoint, axis, …).
     pub detail: serde_json::Value,
+}
+
+/// What a timeline marker marks (its `kind` on `/ws`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MarkerName {
+    /// A Graz cue.
+    Cue,
+    /// A Graz fixation cross.
+    Fixation,
+    /// A Graz beep.
+    Beep,
+    /// A Graz cue ends.
+    CueOff,
+    /// A Graz trial ends.
+    TrialEnd,
+    /// A Graz run starts.
+    RunStart,
+    /// A Graz run ends.
+    RunEnd,
+    /// A protocol starts.
+    ProtocolStarted,
+    /// A protocol ends.
+    ProtocolEnded,
+    /// A setpoint step starts.
+    StepStarted,
+    /// The active axis changed.
+    AxisChanged,
+    /// Emergency stop.
+    Estop,
+    /// Resumed after a stop.
+    Resumed,
+    /// A device fault.
+    Fault,
+    /// The impedance gains changed.
+    GainsChanged,
+    /// The planner settings changed.
+    PlannerChanged,
+    /// A decoder was loaded or unloaded.
+    Decoder,
+    /// An attractor hold began or ended.
+    Hold,
+    /// The active stiffness preset changed.
+    PresetChanged,
+    /// The presets were locked or unlocked.
+    PresetLock,
+    /// The presets were edited.
+    PresetsEdited,
+    /// Contact began or ended.
+    Contact,
 }
 
 impl From<&Marker> for MarkerMsg {
@@ -23,57 +74,63 @@ impl From<&Marker> for MarkerMsg {
         use serde_json::json;
         let (kind, detail) = match &m.kind {
             MarkerKind::Graz { event } => match event {
-                GrazEvent::RunStart => ("run_start", json!({})),
-                GrazEvent::Fixation { trial } => ("fixation", json!({ "trial": trial })),
-                GrazEvent::Beep { trial } => ("beep", json!({ "trial": trial })),
+                GrazEvent::RunStart => (MarkerName::RunStart, json!({})),
+                GrazEvent::Fixation { trial } => (MarkerName::Fixation, json!({ "trial": trial })),
+                GrazEvent::Beep { trial } => (MarkerName::Beep, json!({ "trial": trial })),
                 GrazEvent::Cue { trial, class } => {
-                    ("cue", json!({ "trial": trial, "class": class }))
+                    (MarkerName::Cue, json!({ "trial": trial, "class": class }))
                 }
-                GrazEvent::CueOff { trial } => ("cue_off", json!({ "trial": trial })),
-                GrazEvent::TrialEnd { trial } => ("trial_end", json!({ "trial": trial })),
-                GrazEvent::RunEnd => ("run_end", json!({})),
+                GrazEvent::CueOff { trial } => (MarkerName::CueOff, json!({ "trial": trial })),
+                GrazEvent::TrialEnd { trial } => (MarkerName::TrialEnd, json!({ "trial": trial })),
+                GrazEvent::RunEnd => (MarkerName::RunEnd, json!({})),
             },
-            MarkerKind::ProtocolStarted { name } => ("protocol_started", json!({ "name": name })),
+            MarkerKind::ProtocolStarted { name } => {
+                (MarkerName::ProtocolStarted, json!({ "name": name }))
+            }
             MarkerKind::ProtocolEnded { name, completed } => (
-                "protocol_ended",
+                MarkerName::ProtocolEnded,
                 json!({ "name": name, "completed": completed }),
             ),
             MarkerKind::StepStarted { index, setpoint_m } => (
-                "step_started",
+                MarkerName::StepStarted,
                 json!({ "index": index, "setpoint_m": setpoint_m }),
             ),
-            MarkerKind::AxisChanged { axis, by_jaw } => {
-                ("axis_changed", json!({ "axis": axis, "by_jaw": by_jaw }))
-            }
-            MarkerKind::EStop => ("estop", json!({})),
-            MarkerKind::Resumed => ("resumed", json!({})),
+            MarkerKind::AxisChanged { axis, by_jaw } => (
+                MarkerName::AxisChanged,
+                json!({ "axis": axis, "by_jaw": by_jaw }),
+            ),
+            MarkerKind::EStop => (MarkerName::Estop, json!({})),
+            MarkerKind::Resumed => (MarkerName::Resumed, json!({})),
             MarkerKind::Fault { source, message } => (
-                "fault",
+                MarkerName::Fault,
                 json!({ "source": format!("{source:?}").to_lowercase(), "message": message }),
             ),
-            MarkerKind::GainsChanged => ("gains_changed", json!({})),
-            MarkerKind::PlannerChanged => ("planner_changed", json!({})),
-            MarkerKind::Decoder { loaded } => ("decoder", json!({ "loaded": loaded })),
-            MarkerKind::Hold { what, active } => {
-                ("hold", json!({ "what": what.as_str(), "active": active }))
-            }
+            MarkerKind::GainsChanged => (MarkerName::GainsChanged, json!({})),
+            MarkerKind::PlannerChanged => (MarkerName::PlannerChanged, json!({})),
+            MarkerKind::Decoder { loaded } => (MarkerName::Decoder, json!({ "loaded": loaded })),
+            MarkerKind::Hold { what, active } => (
+                MarkerName::Hold,
+                json!({ "what": what.as_str(), "active": active }),
+            ),
             MarkerKind::PresetChanged { name, by_jaw } => (
-                "preset_changed",
+                MarkerName::PresetChanged,
                 json!({ "name": &**name, "by_jaw": by_jaw }),
             ),
-            MarkerKind::PresetLock { locked } => ("preset_lock", json!({ "locked": locked })),
-            MarkerKind::PresetsEdited => ("presets_edited", json!({})),
+            MarkerKind::PresetLock { locked } => {
+                (MarkerName::PresetLock, json!({ "locked": locked }))
+            }
+            MarkerKind::PresetsEdited => (MarkerName::PresetsEdited, json!({})),
             MarkerKind::Contact {
                 in_contact,
                 normal_rad,
             } => (
-                "contact",
+                MarkerName::Contact,
                 json!({ "in_contact": in_contact, "normal_rad": normal_rad }),
             ),
         };
         Self {
             t_secs: m.t_secs,
-            kind: kind.into(),
+            kind,
             text: annotation_text(&m.kind),
             detail,
         }

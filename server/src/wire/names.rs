@@ -14,10 +14,7 @@ pub trait Closed: Sized + Copy + PartialEq + Serialize + 'static {
 
     /// The value's name: its serde spelling.
     fn name(self) -> String {
-        serde_json::to_value(self)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_default()
+        name_of(&self)
     }
 
     /// Every name, in [`Closed::ALL`]'s order.
@@ -42,6 +39,14 @@ pub trait Closed: Sized + Copy + PartialEq + Serialize + 'static {
                 )
             })
     }
+}
+
+/// The serde spelling of a value that serializes as a string (empty for any other).
+pub fn name_of<T: Serialize>(value: &T) -> String {
+    serde_json::to_value(value)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default()
 }
 
 /// `deserialize_with` for a required closed-set field.
