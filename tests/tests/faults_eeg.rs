@@ -9,6 +9,7 @@ use std::sync::atomic::{AtomicU8, AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use labstream::{Format, Outlet, StreamInfo};
+use softbci_core::engine::HoldKind;
 use softbci_core::sim::participant::{Intent, SignalConfig, SignalParticipant};
 use softbci_e2e::Console;
 use softbci_e2e::reliability::{in_private_netns, operator, state_json};
@@ -119,7 +120,7 @@ impl Drop for Amplifier {
 }
 
 fn holds(f: &StateFrame) -> Vec<String> {
-    let mut h = f.holds.clone();
+    let mut h: Vec<String> = f.holds.iter().map(|k| k.as_str().to_owned()).collect();
     h.sort();
     h
 }
@@ -195,7 +196,7 @@ async fn eeg_stall_nan_burst_and_gap_hold_the_attractor_and_control_resumes() {
     let t0 = Instant::now();
     amp.set(STALL);
     let f = rig
-        .wait_for(T, "the no-EEG hold", |f| f.holds.contains(&"no_eeg".into()))
+        .wait_for(T, "the no-EEG hold", |f| f.holds.contains(&HoldKind::NoEeg))
         .await;
     let detected = t0.elapsed();
     assert_eq!(holds(&f), ["no_eeg", "no_labels"]);
@@ -217,7 +218,7 @@ async fn eeg_stall_nan_burst_and_gap_hold_the_attractor_and_control_resumes() {
     amp.set(NAN);
     let f = rig
         .wait_for(T, "NaN chunks rejected and held", |f| {
-            f.rejected > rejected && f.holds.contains(&"no_eeg".into())
+            f.rejected > rejected && f.holds.contains(&HoldKind::NoEeg)
         })
         .await;
     let detected = t0.elapsed();

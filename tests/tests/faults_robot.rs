@@ -5,6 +5,7 @@
 
 use std::time::{Duration, Instant};
 
+use softbci_core::engine::HoldKind;
 use softbci_e2e::Console;
 use softbci_e2e::reliability::{FeedMode, all_torque, goals, operator, state_json};
 use softbci_server::wire::{ModeMsg, StateFrame};
@@ -58,7 +59,7 @@ async fn a_mocap_dropout_holds_the_last_command_and_control_resumes() {
             })
             .await;
         let detected = t_drop.elapsed();
-        assert!(f.holds.contains(&"no_pose".to_owned()), "{:?}", f.holds);
+        assert!(f.holds.contains(&HoldKind::NoPose), "{:?}", f.holds);
         // The dashboard reads the same through the REST API.
         let s = state_json(rig.addr).await;
         assert_eq!(s["mode"]["kind"], "pose_lost", "{s}");
@@ -81,7 +82,7 @@ async fn a_mocap_dropout_holds_the_last_command_and_control_resumes() {
 
         bench.mocap.set(FeedMode::Tracked);
         let f = rig.wait_for(T, "pose back", running).await;
-        assert!(!f.holds.contains(&"no_pose".to_owned()));
+        assert!(!f.holds.contains(&HoldKind::NoPose));
         let key = operator(rig.addr, "POST", "/api/key", r#"{"key":"negative"}"#).await;
         assert_eq!(key.status, 200, "{}", key.body);
         eprintln!("mocap {dropout:?}: pose loss detected after {detected:?}");
