@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::record::{Manifest, UtcTime};
-use crate::wire::{STUDY_STEP_KINDS, StudyMsg, StudyStepMsg, StudyStepSpec};
+use crate::wire::{
+    Closed, SessionKind, StepStatus, StudyMsg, StudyStepKind, StudyStepMsg, StudyStepSpec,
+};
 
 /// A protocol: its name and ordered steps.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -48,12 +50,12 @@ pub fn participant_error(code: &str) -> String {
     )
 }
 
-fn is_calibration(kind: &str) -> bool {
-    matches!(kind, "imagery_calibration" | "jaw_calibration")
+fn is_calibration(kind: StudyStepKind) -> bool {
+    kind.session().is_some_and(SessionKind::is_calibration)
 }
 
-fn is_setpoint(kind: &str) -> bool {
-    matches!(kind, "setpoint_regulation" | "privileged_baseline")
+fn is_setpoint(kind: StudyStepKind) -> bool {
+    kind.session().is_some_and(SessionKind::is_setpoint)
 }
 
 /// Checks a protocol: names, kinds, settings in range and used by their kind, and the order
@@ -93,16 +95,13 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         if p.steps[..i].iter().any(|o| o.id == *id) {
             return Err(at("the id is used by an earlier step".into()));
         }
-        let kind = s.kind.as_str();
-        if !STUDY_STEP_KINDS.contains(&kind) {
-            return Err(at(format!(
-                "unknown kind {kind:?}: use {}",
-                STUDY_STEP_KINDS.join(", ")
-            )));
-        }
+        let kind = s.kind;
         let unused = |name: &str, set: bool, used: bool| {
             if set && !used {
-                Err(at(format!("{name} does not apply to a {kind} step")))
+                Err(at(format!(
+                    "{name} does not apply to a {} step",
+                    kind.name()
+                )))
             } else {
                 Ok(())
             }
@@ -122,12 +121,13 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         unused(
             "duration_secs",
             s.duration_secs.is_some(),
-            kind == "adl_task",
+            kind == StudyStepKind::Session(SessionKind::AdlTask),
         )?;
-        unused("pipeline", s.pipeline.is_some(), kind == "train")?;
-        unused("lda", s.lda.is_some(), kind == "train")?;
-        unused("mains", s.mains.is_some(), kind == "train")?;
-        unused("prior", s.prior.is_some(), kind == "train")?;
+        let train = kind == StudyStepKind::Train;
+        unused("pipeline", s.pipeline.is_some(), train)?;
+        unused("lda", s.lda.is_some(), train)?;
+        unused("mains", s.mains.is_some(), train)?;
+        unused("prior", s.prior.is_some(), train)?;
         if let Some(t) = s.trials_per_class
             && !(2..=500).contains(&t)
         {
@@ -143,42 +143,19 @@ pub fn validate_protocol(p: &StudyProtocol) -> Result<(), String> {
         {
             return Err(at(format!("duration_secs must be positive, got {v}")));
         }
-        let one_of = |name: &str, v: &Option<String>, allowed: &[&str]| match v {
-            Some(v) if !allowed.contains(&v.as_str()) => {
-                Err(at(format!("{name} {v:?}: use {}", allowed.join(", "))))
-            }
-            _ => Ok(()),
-        };
-        one_of("setpoints", &s.setpoints, &["paper", "random"])?;
-        one_of("pipeline", &s.pipeline, &crate::wire::PIPELINE_NAMES)?;
-        one_of("lda", &s.lda, &["plain", "shrinkage"])?;
-        one_of("mains", &s.mains, &["auto", "50", "60", "off"])?;
-        one_of("prior", &s.prior, &crate::wire::PRIOR_NAMES)?;
         match kind {
-            "train" if !seen_calibration => {
+            StudyStepKind::Train if !seen_calibration => {
                 return Err(at("a train step needs a calibration step before it".into()));
             }
-            "accept" if !seen_train => {
+            StudyStepKind::Accept if !seen_train => {
                 return Err(at("an accept step needs a train step before it".into()));
             }
             _ => {}
         }
         seen_calibration |= is_calibration(kind);
-        seen_train |= kind == "train";
+        seen_train |= train;
     }
     Ok(())
-}
-
-/// Step states.
-pub mod status {
-    /// Not run yet (or its session was cut short).
-    pub const PENDING: &str = "pending";
-    /// Its session is recording.
-    pub const RUNNING: &str = "running";
-    /// Done.
-    pub const DONE: &str = "done";
-    /// Skipped, with a reason.
-    pub const SKIPPED: &str = "skipped";
 }
 
 /// A new study (every step pending).
@@ -193,7 +170,7 @@ pub fn new_study(id: String, participant: String, protocol: StudyProtocol) -> St
             .into_iter()
             .map(|spec| StudyStepMsg {
                 spec,
-                status: status::PENDING.into(),
+                status: StepStatus::Pending,
                 sessions: Vec::new(),
                 training_id: None,
                 meets_paper_thresholds: None,
@@ -213,10 +190,7 @@ pub fn new_study(id: String, participant: String, protocol: StudyProtocol) -> St
 
 /// Recomputes `next` and `complete` from the steps.
 pub fn update_next(s: &mut StudyMsg) {
-    s.next = s
-        .steps
-        .iter()
-        .position(|st| st.status != status::DONE && st.status != status::SKIPPED);
+    s.next = s.steps.iter().position(|st| !st.status.is_finished());
     s.complete = s.next.is_none();
 }
 
@@ -227,11 +201,11 @@ pub fn update_next(s: &mut StudyMsg) {
 pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> bool {
     let mut changed = false;
     for st in &mut s.steps {
-        if st.status != status::RUNNING {
+        if st.status != StepStatus::Running {
             continue;
         }
         let Some(folder) = st.sessions.last().cloned() else {
-            st.status = status::PENDING.into();
+            st.status = StepStatus::Pending;
             changed = true;
             continue;
         };
@@ -242,7 +216,7 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
             // Still being closed (or just opened, before the state names it): still running.
             Ok(m) if m.status == "recording" => {}
             Ok(m) if m.status == "complete" => {
-                st.status = status::DONE.into();
+                st.status = StepStatus::Done;
                 st.finished_utc = Some(m.ended_utc.unwrap_or_else(|| UtcTime::now().rfc3339()));
                 st.note = None;
                 changed = true;
@@ -252,7 +226,7 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
                     Ok(m) => format!("ended {}", m.status),
                     Err(_) => "has no readable manifest".into(),
                 };
-                st.status = status::PENDING.into();
+                st.status = StepStatus::Pending;
                 st.note = Some(format!("session {folder} {why}: run the step again"));
                 changed = true;
             }
@@ -270,20 +244,16 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
 pub fn forget_trainings(s: &mut StudyMsg) -> bool {
     let mut changed = false;
     for i in 0..s.steps.len() {
-        if s.steps[i].spec.kind != "train" || s.steps[i].status != status::DONE {
+        if s.steps[i].spec.kind != StudyStepKind::Train || s.steps[i].status != StepStatus::Done {
             continue;
         }
         let accept_pending = s.steps[i + 1..]
             .iter()
-            .take_while(|st| st.spec.kind != "train")
-            .any(|st| {
-                st.spec.kind == "accept"
-                    && st.status != status::DONE
-                    && st.status != status::SKIPPED
-            });
+            .take_while(|st| st.spec.kind != StudyStepKind::Train)
+            .any(|st| st.spec.kind == StudyStepKind::Accept && !st.status.is_finished());
         if accept_pending {
             let st = &mut s.steps[i];
-            st.status = status::PENDING.into();
+            st.status = StepStatus::Pending;
             st.note = Some(format!(
                 "the console restarted before {} was accepted: train again (the calibration \
                  sessions are kept)",
@@ -426,12 +396,14 @@ impl StudyStore {
 
 #[cfg(test)]
 mod tests {
+    use softbci_core::decode::ClassPrior;
+
     use super::*;
 
     fn step(id: &str, kind: &str) -> StudyStepSpec {
         StudyStepSpec {
             id: id.into(),
-            kind: kind.into(),
+            kind: StudyStepKind::parse(kind).unwrap(),
             trials_per_class: None,
             seed: None,
             setpoints: None,
@@ -486,20 +458,25 @@ mod tests {
             e.contains("trials_per_class does not apply to a adl_task step"),
             "{e}"
         );
-        let e = validate_protocol(&p(vec![step("x", "dance")])).unwrap_err();
+        // Unknown names are refused as the step is read (a request body, the configuration).
+        let read = |v: serde_json::Value| {
+            serde_json::from_value::<StudyStepSpec>(v)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = read(serde_json::json!({"id": "x", "kind": "dance"}));
         assert!(e.contains("unknown kind"), "{e}");
         // Class priors: on train steps only, and only the two names.
         let mut train = step("train", "train");
-        train.prior = Some("empirical".into());
-        assert!(validate_protocol(&p(vec![cal.clone(), train.clone()])).is_ok());
-        train.prior = Some("uniform".into());
-        let e = validate_protocol(&p(vec![cal.clone(), train])).unwrap_err();
+        train.prior = Some(ClassPrior::Empirical);
+        assert!(validate_protocol(&p(vec![cal.clone(), train])).is_ok());
+        let e = read(serde_json::json!({"id": "train", "kind": "train", "prior": "uniform"}));
         assert!(
             e.contains("prior \"uniform\": use balanced, empirical"),
             "{e}"
         );
         let mut cal_prior = cal.clone();
-        cal_prior.prior = Some("balanced".into());
+        cal_prior.prior = Some(ClassPrior::Balanced);
         let e = validate_protocol(&p(vec![cal_prior])).unwrap_err();
         assert!(e.contains("prior does not apply"), "{e}");
     }
@@ -510,12 +487,7 @@ mod tests {
             .unwrap()
             .validate()
             .unwrap();
-        let kinds: Vec<&str> = settings
-            .study
-            .steps
-            .iter()
-            .map(|s| s.kind.as_str())
-            .collect();
+        let kinds: Vec<String> = settings.study.steps.iter().map(|s| s.kind.name()).collect();
         assert_eq!(
             kinds,
             [
@@ -561,8 +533,8 @@ mod tests {
             ],
         };
         let mut s = new_study("x".into(), "P01".into(), protocol);
-        s.steps[0].status = status::DONE.into();
-        s.steps[1].status = status::DONE.into();
+        s.steps[0].status = StepStatus::Done;
+        s.steps[1].status = StepStatus::Done;
         s.steps[1].training_id = Some("training-1".into());
         update_next(&mut s);
         assert_eq!(s.next, Some(2));
@@ -570,8 +542,8 @@ mod tests {
         assert_eq!(s.next, Some(1));
         assert_eq!(s.steps[1].training_id, None);
         // Once accepted, the training stays done.
-        s.steps[1].status = status::DONE.into();
-        s.steps[2].status = status::DONE.into();
+        s.steps[1].status = StepStatus::Done;
+        s.steps[2].status = StepStatus::Done;
         update_next(&mut s);
         assert!(!forget_trainings(&mut s));
         assert!(s.complete);

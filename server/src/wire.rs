@@ -2,8 +2,10 @@
 //! change both together.
 //!
 //! Field names carry their units (`_m`, `_rad`, `_secs`, `_ms`, `_n_per_m`); messages pushed on
-//! the WebSocket are tagged by `"type"`. Core types are converted here, never serialized to the
-//! browser directly, so a refactor inside `softbci-core` cannot silently change the protocol.
+//! the WebSocket are tagged by `"type"`. Core structs are converted here, never serialized to
+//! the browser directly, so a refactor inside `softbci-core` cannot silently change the
+//! protocol; a core enum whose serde names are the protocol's (the axis, a hold, a class prior)
+//! appears as itself, its names pinned by the tests of `wire::names`.
 
 // The preset schema states θ⊥'s bounds as 2π written out: utoipa's `minimum`/`maximum` take
 // a literal, and its generated code is where clippy sees the approximate constant.
@@ -12,6 +14,7 @@
 use serde::{Deserialize, Serialize};
 use softbci_core::bmi::{Axis, NoMotion, PlannerConfig};
 use softbci_core::control::ImpedanceGains;
+use softbci_core::decode::{ClassPrior, PipelineChoice};
 use softbci_core::engine::{self, HoldKind, LatencySummary, Marker, MarkerKind, Mode, Snapshot};
 use softbci_core::experiment::graz::{CueClass, GrazEvent};
 use softbci_core::model::{HsaModel, RobotShape};
@@ -19,6 +22,7 @@ use softbci_core::quality::{ChannelQuality, QualityStatus};
 use utoipa::ToSchema;
 
 mod marker;
+mod names;
 mod presets;
 mod requests;
 mod scene;
@@ -27,11 +31,11 @@ mod state;
 mod study;
 
 pub use marker::*;
+pub use names::{Closed, Lda, Mains, SessionKind, Setpoints, StudyStepKind, name_of};
 pub use presets::*;
 pub use requests::*;
 pub use scene::*;
 use schema::*;
-pub use schema::{PIPELINE_NAMES, PRIOR_NAMES, SESSION_KINDS};
 pub use state::*;
 pub use study::*;
 

@@ -13,9 +13,10 @@ use super::error::{ApiError, ErrorBody};
 use super::extract::{ApiJson, Operator};
 use crate::live::Request;
 use crate::record::StudyRef;
-use crate::study::{self, StudyProtocol, status};
+use crate::study::{self, StudyProtocol};
 use crate::wire::{
-    self, StartStudyRequest, StudyMsg, StudyNextRequest, StudySkipRequest, StudyStepMsg,
+    self, Closed, Go, SessionKind, StartStudyRequest, StepStatus, StudyMsg, StudyNextRequest,
+    StudySkipRequest, StudyStepKind, StudyStepMsg,
 };
 
 fn save(state: &AppState, s: &StudyMsg) -> Result<(), ApiError> {
@@ -128,7 +129,7 @@ fn next_step<'a>(s: &'a mut StudyMsg, named: &str) -> Result<(usize, &'a mut Stu
         let done: Vec<&str> = s
             .steps
             .iter()
-            .filter(|st| st.status == status::DONE || st.status == status::SKIPPED)
+            .filter(|st| st.status.is_finished())
             .map(|st| st.spec.id.as_str())
             .collect();
         let what = if s.steps.iter().any(|st| st.spec.id == named) {
@@ -146,7 +147,7 @@ fn next_step<'a>(s: &'a mut StudyMsg, named: &str) -> Result<(usize, &'a mut Stu
             }
         )));
     }
-    if next.status == status::RUNNING {
+    if next.status == StepStatus::Running {
         return Err(ApiError::Conflict(format!(
             "step {named:?} is running (session {}); it is done when its session ends",
             next.sessions.last().map_or("?", String::as_str)
@@ -171,15 +172,20 @@ pub(super) async fn next(
     let (i, s) = next_step(current_study(&state, &mut current)?, &req.step)?;
     // Worked on a copy: the study changes only once the step has started.
     let mut updated = s.clone();
-    match updated.steps[i].spec.kind.as_str() {
-        "train" => train_step(&state, &mut updated, i).await?,
-        "accept" => accept_step(&state, &mut updated, i, req.accept_anyway).await?,
-        _ => session_step(&state, &mut updated, i).await?,
+    match updated.steps[i].spec.kind {
+        StudyStepKind::Train => train_step(&state, &mut updated, i).await?,
+        StudyStepKind::Accept => accept_step(&state, &mut updated, i, req.accept_anyway).await?,
+        StudyStepKind::Session(kind) => session_step(&state, &mut updated, i, kind).await?,
     }
     Ok(Json(commit(&state, s, updated)?))
 }
 
-async fn session_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), ApiError> {
+async fn session_step(
+    state: &AppState,
+    s: &mut StudyMsg,
+    i: usize,
+    kind: SessionKind,
+) -> Result<(), ApiError> {
     if !state.studies.record {
         return Err(ApiError::Conflict(
             "sessions are not recorded ([session] record = false): a study needs its sessions \
@@ -189,11 +195,11 @@ async fn session_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<()
     }
     let spec = &s.steps[i].spec;
     let request = wire::StartSessionRequest {
-        kind: spec.kind.clone(),
+        kind,
         note: Some(format!("study {} step {}", s.id, spec.id)),
         trials_per_class: spec.trials_per_class,
         seed: spec.seed,
-        setpoints: spec.setpoints.clone(),
+        setpoints: spec.setpoints,
         step_secs: spec.step_secs,
         duration_secs: spec.duration_secs,
     };
@@ -216,7 +222,7 @@ async fn session_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<()
         .map_err(|_| ApiError::Unavailable)?;
     let manifest = rx.await.map_err(|_| ApiError::Unavailable)??;
     let st = &mut s.steps[i];
-    st.status = status::RUNNING.into();
+    st.status = StepStatus::Running;
     st.sessions.push(manifest.folder);
     st.note = None;
     Ok(())
@@ -227,12 +233,12 @@ fn calibration_sessions(s: &StudyMsg, i: usize) -> (Vec<String>, Vec<String>) {
     let mut imagery = Vec::new();
     let mut jaw = Vec::new();
     for st in &s.steps[..i] {
-        let Some(f) = st.sessions.last().filter(|_| st.status == status::DONE) else {
+        let Some(f) = st.sessions.last().filter(|_| st.status == StepStatus::Done) else {
             continue;
         };
-        match st.spec.kind.as_str() {
-            "imagery_calibration" => imagery.push(f.clone()),
-            "jaw_calibration" => jaw.push(f.clone()),
+        match st.spec.kind {
+            StudyStepKind::Session(SessionKind::ImageryCalibration) => imagery.push(f.clone()),
+            StudyStepKind::Session(SessionKind::JawCalibration) => jaw.push(f.clone()),
             _ => {}
         }
     }
@@ -253,10 +259,10 @@ async fn train_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), 
         imagery,
         jaw,
         ica_remove: None,
-        lda: spec.lda.clone(),
-        pipeline: spec.pipeline.clone(),
-        mains: spec.mains.clone(),
-        prior: spec.prior.clone(),
+        lda: spec.lda,
+        pipeline: spec.pipeline,
+        mains: spec.mains,
+        prior: spec.prior,
     };
     let (id, trained) = train_sessions(state, req).await?;
     let at_chance = [&trained.report.imagery, &trained.report.jaw]
@@ -264,10 +270,10 @@ async fn train_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), 
         .flatten()
         .any(|c| c.at_chance);
     let st = &mut s.steps[i];
-    st.status = status::DONE.into();
+    st.status = StepStatus::Done;
     st.training_id = Some(id);
     st.meets_paper_thresholds = Some(trained.meets_paper_thresholds);
-    st.go = Some(if at_chance { "no-go" } else { "go" }.into());
+    st.go = Some(if at_chance { Go::NoGo } else { Go::Go });
     st.note = None;
     st.finished_utc = Some(crate::record::UtcTime::now().rfc3339());
     Ok(())
@@ -275,7 +281,10 @@ async fn train_step(state: &AppState, s: &mut StudyMsg, i: usize) -> Result<(), 
 
 /// The train step an accept step accepts: the nearest one before it.
 fn train_before(s: &StudyMsg, i: usize) -> Option<&StudyStepMsg> {
-    s.steps[..i].iter().rev().find(|st| st.spec.kind == "train")
+    s.steps[..i]
+        .iter()
+        .rev()
+        .find(|st| st.spec.kind == StudyStepKind::Train)
 }
 
 async fn accept_step(
@@ -290,14 +299,15 @@ async fn accept_step(
     let Some(id) = train
         .training_id
         .clone()
-        .filter(|_| train.status == status::DONE)
+        .filter(|_| train.status == StepStatus::Done)
     else {
         return Err(ApiError::Conflict(format!(
             "step {step_id:?}: nothing to accept (step {:?} is {})",
-            train.spec.id, train.status
+            train.spec.id,
+            train.status.name()
         )));
     };
-    let no_go = train.go.as_deref() == Some("no-go");
+    let no_go = train.go == Some(Go::NoGo);
     if no_go && !anyway {
         return Err(ApiError::Conflict(format!(
             "step {step_id:?}: the training {id} is a no-go (a classifier is at chance); \
@@ -311,7 +321,7 @@ async fn accept_step(
     })?;
     use_training(state, &id, &trained).await?;
     let st = &mut s.steps[i];
-    st.status = status::DONE.into();
+    st.status = StepStatus::Done;
     st.training_id = Some(id);
     st.accepted_anyway = Some(no_go);
     st.note = None;
@@ -340,7 +350,7 @@ pub(super) async fn skip(
     let (i, s) = next_step(current_study(&state, &mut current)?, &req.step)?;
     let mut updated = s.clone();
     let st = &mut updated.steps[i];
-    st.status = status::SKIPPED.into();
+    st.status = StepStatus::Skipped;
     st.skip_reason = Some(req.reason);
     st.finished_utc = Some(crate::record::UtcTime::now().rfc3339());
     Ok(Json(commit(&state, s, updated)?))

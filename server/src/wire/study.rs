@@ -2,21 +2,8 @@
 
 use super::*;
 
-/// The step kinds of a study: the session kinds, `train` and `accept`.
-pub const STUDY_STEP_KINDS: [&str; 8] = [
-    "imagery_calibration",
-    "jaw_calibration",
-    "free_control",
-    "setpoint_regulation",
-    "privileged_baseline",
-    "adl_task",
-    "train",
-    "accept",
-];
-
 fn study_step_kind_schema() -> utoipa::openapi::Object {
-    string_enum(
-        &STUDY_STEP_KINDS,
+    string_enum::<StudyStepKind>(
         false,
         "A session kind (the step records one session), `train` (trains the decoder from the \
          study's calibration steps) or `accept` (uses that training online, after its go/no-go).",
@@ -33,7 +20,8 @@ pub struct StudyStepSpec {
     pub id: String,
     /// What the step does.
     #[schema(schema_with = study_step_kind_schema)]
-    pub kind: String,
+    #[serde(deserialize_with = "names::one")]
+    pub kind: StudyStepKind,
     /// Calibration steps: trials per class, 2..=500 (default: `[calibration] trials_per_class`).
     #[schema(minimum = 2, maximum = 500)]
     #[serde(default, deserialize_with = "integral::option")]
@@ -43,8 +31,8 @@ pub struct StudyStepSpec {
     pub seed: Option<u64>,
     /// Setpoint steps: `paper` (default) or `random`.
     #[schema(schema_with = setpoints_schema)]
-    #[serde(default)]
-    pub setpoints: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub setpoints: Option<Setpoints>,
     /// Setpoint steps: seconds per setpoint, in [1, 3600] (default 60).
     #[schema(minimum = 1.0, maximum = 3600.0)]
     #[serde(default)]
@@ -55,20 +43,20 @@ pub struct StudyStepSpec {
     pub duration_secs: Option<f64>,
     /// Train steps: the pipeline (as `POST /api/train`).
     #[schema(schema_with = pipeline_schema)]
-    #[serde(default)]
-    pub pipeline: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub pipeline: Option<PipelineChoice>,
     /// Train steps: the paper pipeline's LDA.
     #[schema(schema_with = lda_schema)]
-    #[serde(default)]
-    pub lda: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub lda: Option<Lda>,
     /// Train steps: the mains notch.
     #[schema(schema_with = mains_schema)]
-    #[serde(default)]
-    pub mains: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub mains: Option<Mains>,
     /// Train steps: the LDAs' class priors.
     #[schema(schema_with = prior_schema)]
-    #[serde(default)]
-    pub prior: Option<String>,
+    #[serde(default, deserialize_with = "names::option")]
+    pub prior: Option<ClassPrior>,
 }
 
 /// `POST /api/study`: start a study for a participant.
@@ -128,7 +116,8 @@ pub struct StudyStepMsg {
     /// What the step runs.
     pub spec: StudyStepSpec,
     /// `pending`, `running` (its session records), `done` or `skipped`.
-    pub status: String,
+    #[schema(value_type = String)]
+    pub status: StepStatus,
     /// Session folders recorded for this step, oldest first (an attempt cut short stays
     /// listed; the last one is the step's session once done).
     pub sessions: Vec<String>,
@@ -137,7 +126,8 @@ pub struct StudyStepMsg {
     /// Train steps: the paper's thresholds met.
     pub meets_paper_thresholds: Option<bool>,
     /// Train steps: the go/no-go: `go`, or `no-go` when a classifier is at chance.
-    pub go: Option<String>,
+    #[schema(value_type = Option<String>)]
+    pub go: Option<Go>,
     /// Accept steps: accepted although the go/no-go said no-go.
     pub accepted_anyway: Option<bool>,
     /// Skipped steps: the experimenter's reason.
@@ -146,6 +136,44 @@ pub struct StudyStepMsg {
     pub note: Option<String>,
     /// When it was done or skipped, RFC 3339 UTC.
     pub finished_utc: Option<String>,
+}
+
+/// Where a study step stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepStatus {
+    /// Not run yet (or its session was cut short).
+    #[default]
+    Pending,
+    /// Its session is recording.
+    Running,
+    /// Done.
+    Done,
+    /// Skipped, with a reason.
+    Skipped,
+}
+
+impl Closed for StepStatus {
+    const WHAT: &'static str = "status";
+    const ALL: &'static [Self] = &[Self::Pending, Self::Running, Self::Done, Self::Skipped];
+}
+
+impl StepStatus {
+    /// Done or skipped: the study has moved past it.
+    pub fn is_finished(self) -> bool {
+        matches!(self, Self::Done | Self::Skipped)
+    }
+}
+
+/// A train step's go/no-go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Go {
+    /// Every classifier above chance.
+    #[serde(rename = "go")]
+    Go,
+    /// A classifier at chance.
+    #[serde(rename = "no-go")]
+    NoGo,
 }
 
 /// A study: one participant's sessions along a protocol.
