@@ -11,10 +11,7 @@ impl Engine {
     ) -> Result<(), EngineError> {
         match cmd {
             Command::SetGains(g) => {
-                let before = *self.controller.gains().kp();
-                self.controller.set_gains(g);
-                self.integral_m =
-                    control::keep_integral_force(self.integral_m, &before, g.kp(), &self.config);
+                self.set_gains(g);
                 self.transition = None;
                 self.presets.set_active(self.presets.matching(&g));
                 self.base_gains = g;

@@ -1,7 +1,6 @@
 //! The control tick: gains and presets, the impedance step, actuation out, safe modes.
 
 use super::*;
-use crate::model::Mat2;
 
 impl Engine {
     /// Selects preset `index`: refused while the robot is stopped (e-stop, fault, safe pose
@@ -44,13 +43,11 @@ impl Engine {
     pub(super) fn step_gains(&mut self, t: f64, out: &mut Vec<Output>) {
         let dt = 1.0 / self.config.control_rate_hz;
         if let Some(tr) = self.transition.as_mut() {
-            let before = *self.controller.gains().kp();
             let g = tr.advance(dt, self.config.stiffness_rate_n_per_m_per_s);
-            self.controller.set_gains(g);
             if tr.done() {
                 self.transition = None;
             }
-            self.integral_m = keep_integral_force(self.integral_m, &before, g.kp(), &self.config);
+            self.set_gains(g);
         }
         if !self.config.contact.enabled {
             return;
@@ -108,6 +105,25 @@ impl Engine {
         {
             self.transition = Some(GainTransition::new(*self.controller.gains(), g));
         }
+    }
+
+    /// Puts `g` in force. The integral action keeps its *force* `Kp·o`, not its shift `o`
+    /// (`o ← Kp_new⁻¹ · Kp_old · o`, then bounded again): a shift grown along a compliant axis
+    /// (large, at 50 N/m) would otherwise pull six times harder the tick the stiffness there
+    /// rises to 300 N/m, yanking a pressed end effector off the cap. Every gain change goes
+    /// through here.
+    pub(super) fn set_gains(&mut self, g: ImpedanceGains) {
+        let before = *self.controller.gains().kp();
+        self.controller.set_gains(g);
+        let o = self.integral_m;
+        if o == Vec2::zeros() || before == *g.kp() {
+            return;
+        }
+        let Some(inv) = g.kp().try_inverse() else {
+            return;
+        };
+        let bound = self.config.integral.max_offset_m;
+        self.integral_m = (inv * (before * o)).map(|v| v.clamp(-bound, bound));
     }
 
     pub(super) fn tick(&mut self, t: f64, out: &mut Vec<Output>) {
@@ -258,24 +274,4 @@ impl Engine {
             out.push(Output::MakeSafe { t_secs: t, reason });
         }
     }
-}
-
-/// The integral shift `o` after the stiffness moved from `before` to `after`: the one whose
-/// force `Kp·o` is the force it had (`o' = after⁻¹ · before · o`), then bounded again. A shift
-/// grown along a compliant axis (large, at 50 N/m) would otherwise pull six times harder the tick
-/// the stiffness there rises to 300 N/m, yanking a pressed end effector off the cap.
-pub(super) fn keep_integral_force(
-    o: Vec2,
-    before: &Mat2,
-    after: &Mat2,
-    config: &EngineConfig,
-) -> Vec2 {
-    if o == Vec2::zeros() || before == after {
-        return o;
-    }
-    let Some(inv) = after.try_inverse() else {
-        return o;
-    };
-    let bound = config.integral.max_offset_m;
-    (inv * (before * o)).map(|v| v.clamp(-bound, bound))
 }

@@ -120,7 +120,7 @@ impl Engine {
                 let restore = self
                     .transition
                     .map_or(*self.controller.gains(), |tr| *tr.target());
-                self.controller.set_gains(gains);
+                self.set_gains(gains);
                 self.transition = None;
                 self.presets.set_active(self.presets.matching(&gains));
                 self.goal_m = Some(target_m);
@@ -199,10 +199,7 @@ impl Engine {
             return;
         };
         if let Running::Adl { restore, .. } = &p.running {
-            let before = *self.controller.gains().kp();
-            self.controller.set_gains(*restore);
-            self.integral_m =
-                control::keep_integral_force(self.integral_m, &before, restore.kp(), &self.config);
+            self.set_gains(*restore);
             self.transition = None;
             self.presets.set_active(self.presets.matching(restore));
         }
