@@ -12,7 +12,7 @@ use anyhow::{Context, bail};
 use serde::Serialize;
 use softbci_core::control::ImpedanceGains;
 use softbci_core::model::HsaParams;
-use softbci_core::sim::effects::{EffectPlant, PlantEffects, replay_actuation};
+use softbci_core::sim::effects::{EffectPlant, PlantEffects};
 use softbci_core::sim::mismatch::ParamMismatch;
 use softbci_core::sim::plant::PlantConfig;
 use softbci_core::sim::servo::{BacklashConfig, DYNAMIXEL_TICKS_PER_REV, ServoConfig};
@@ -114,19 +114,11 @@ pub fn effects_of(x: &[f64; N_FITTED]) -> PlantEffects {
 pub fn replay_rms_m(run: &TidyRun, effects: &PlantEffects) -> anyhow::Result<f64> {
     let params = HsaParams::fpu_without_end_effector();
     let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
-    let rows = run.rows();
-    let samples = replay_actuation(&mut plant, &rows)?;
-    let (mut sum, mut n) = (0.0, 0usize);
-    for (s, m) in samples.iter().zip(&run.ee_m) {
-        if let Some(m) = m {
-            sum += (s.ee.x_m - m[0]).powi(2) + (s.ee.y_m - m[1]).powi(2);
-            n += 1;
-        }
-    }
-    if n == 0 {
+    let (_, rms) = super::track::replay_tidy(run, &mut plant)?;
+    let Some(rms) = rms else {
         bail!("the run has no measured pose");
-    }
-    Ok((sum / n as f64).sqrt())
+    };
+    Ok(rms.distance_mm * 1e-3)
 }
 
 /// RMS distance (m) between the measured end effector of a BMI-study run and the plant
@@ -416,6 +408,8 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
+    use softbci_core::sim::effects::replay_actuation;
+
     use super::*;
 
     /// A synthetic run: a staircase of twist commands replayed on a known plant.

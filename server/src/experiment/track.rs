@@ -260,15 +260,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
         }
         (None, Some(path)) => {
             let run = TidyRun::read(path)?;
-            let rows = run.rows();
-            let samples = replay_actuation(&mut plant, &rows)?;
-            let (mut dx, mut dy) = (Vec::new(), Vec::new());
-            for (s, m) in samples.iter().zip(&run.ee_m) {
-                if let Some(m) = m {
-                    dx.push(s.ee.x_m - m[0]);
-                    dy.push(s.ee.y_m - m[1]);
-                }
-            }
+            let (samples, rms) = replay_tidy(&run, &mut plant)?;
             let t0 = run.t_secs[0];
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
@@ -285,7 +277,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     t_start_secs: t0,
                     t_end_secs: t1,
                     samples: samples.len(),
-                    rms: RmsError::of(&dx, &dy),
+                    rms,
                     final_attractor_error_mm: None,
                 },
                 samples,
@@ -295,6 +287,27 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
         (None, None) => bail!("track needs --attractor FILE or --actuation FILE"),
         (Some(_), Some(_)) => bail!("give one of --attractor and --actuation"),
     }
+}
+
+/// Drives `plant` open loop from rest by the run's twist commands (each held over its row);
+/// returns the trace and the RMS distance to the run's measured pose (None without one).
+///
+/// # Errors
+/// A failed simulation.
+pub fn replay_tidy(
+    run: &TidyRun,
+    plant: &mut EffectPlant,
+) -> anyhow::Result<(Vec<TrackSample>, Option<RmsError>)> {
+    let samples = replay_actuation(plant, &run.rows())?;
+    let (mut dx, mut dy) = (Vec::new(), Vec::new());
+    for (s, m) in samples.iter().zip(&run.ee_m) {
+        if let Some(m) = m {
+            dx.push(s.ee.x_m - m[0]);
+            dy.push(s.ee.y_m - m[1]);
+        }
+    }
+    let rms = RmsError::of(&dx, &dy);
+    Ok((samples, rms))
 }
 
 /// Follows the file's attractor (or setpoint) curves from rest with the impedance controller on

@@ -240,15 +240,7 @@ mod tests {
     use super::*;
 
     fn names<T: Serialize>(all: &[T]) -> Vec<String> {
-        all.iter()
-            .map(|v| {
-                serde_json::to_value(v)
-                    .unwrap()
-                    .as_str()
-                    .unwrap()
-                    .to_owned()
-            })
-            .collect()
+        all.iter().map(name_of).collect()
     }
 
     /// The core enums the wire uses as themselves: a rename in core fails here, not in a browser.
