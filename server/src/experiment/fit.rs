@@ -321,11 +321,17 @@ fn fit_md(r: &FitReport) -> String {
          J = ((SR − target)/{SR_SCALE})² + ((RT − target)/{RT_SCALE_SECS} s)².\n",
         r.target_success_rate, r.target_mean_response_time_secs
     );
-    let _ = writeln!(
-        t,
-        "| stage | accuracy | tolerance [mm] | success rate | response [s] | J |"
+    super::summary::table_head(
+        &mut t,
+        &[
+            "stage",
+            "accuracy",
+            "tolerance [mm]",
+            "success rate",
+            "response [s]",
+            "J",
+        ],
     );
-    let _ = writeln!(t, "| --- | --- | --- | --- | --- | --- |");
     for p in r.evaluations.iter().chain(r.validation.iter()) {
         let _ = writeln!(
             t,

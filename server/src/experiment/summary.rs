@@ -208,12 +208,11 @@ pub(super) fn sweeps_md(sweeps: &[MisalignmentSweep]) -> String {
     if sweeps.is_empty() {
         return t;
     }
-    let _ = writeln!(
-        t,
-        "\n## Tangential misalignment tolerated (scripted press, then the attractor slides along the cap)\n"
+    section_table(
+        &mut t,
+        "Tangential misalignment tolerated (scripted press, then the attractor slides along the cap)",
+        &["Kp [N/m]", "tolerated + [mm]", "tolerated − [mm]"],
     );
-    let _ = writeln!(t, "| Kp [N/m] | tolerated + [mm] | tolerated − [mm] |");
-    let _ = writeln!(t, "| --- | --- | --- |");
     for s in sweeps {
         let k = s.gains.kp();
         let _ = writeln!(
@@ -282,9 +281,7 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
         t.push_str(&play_md(p));
     }
     if let Some(sp) = &r.setpoint {
-        let _ = writeln!(t, "\n## Result\n");
-        let _ = writeln!(t, "| | ours | paper |");
-        let _ = writeln!(t, "| --- | --- | --- |");
+        section_table(&mut t, "Result", &["", "ours", "paper"]);
         let reached = sp.steps.iter().filter(|s| s.success).count();
         let _ = writeln!(
             t,
@@ -304,12 +301,19 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
             PAPER.bci_mean_response_time_secs
         );
         let _ = writeln!(t, "| axis switches | {} | – |", r.axis_switches);
-        let _ = writeln!(t, "\n## Steps\n");
-        let _ = writeln!(
-            t,
-            "| # | setpoint [mm] | reached | response [s] | within [s] | min dist [mm] | RMSE [mm] |"
+        section_table(
+            &mut t,
+            "Steps",
+            &[
+                "#",
+                "setpoint [mm]",
+                "reached",
+                "response [s]",
+                "within [s]",
+                "min dist [mm]",
+                "RMSE [mm]",
+            ],
         );
-        let _ = writeln!(t, "| --- | --- | --- | --- | --- | --- | --- |");
         for s in &sp.steps {
             let _ = writeln!(
                 t,
@@ -326,9 +330,7 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
         }
     }
     if let Some(a) = &r.adl {
-        let _ = writeln!(t, "\n## ADL result\n");
-        let _ = writeln!(t, "| | ours | paper |");
-        let _ = writeln!(t, "| --- | --- | --- |");
+        section_table(&mut t, "ADL result", &["", "ours", "paper"]);
         let _ = writeln!(
             t,
             "| time to first spray [s] | {} | {:.0} (task done) |",
@@ -355,9 +357,11 @@ pub(super) fn summary_single(r: &SingleReport) -> String {
         );
     }
     if !r.preset_changes.is_empty() {
-        let _ = writeln!(t, "\n## Stiffness presets used\n");
-        let _ = writeln!(t, "| task time [s] | preset | by |");
-        let _ = writeln!(t, "| --- | --- | --- |");
+        section_table(
+            &mut t,
+            "Stiffness presets used",
+            &["task time [s]", "preset", "by"],
+        );
         for (t_secs, name, by_jaw) in &r.preset_changes {
             let by = if *by_jaw {
                 "sustained clench"
@@ -406,9 +410,7 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
             pm(a.rest_reuse_factor, 1.0, 2)
         );
     }
-    let _ = writeln!(t, "\n## Result (mean ± sd over seeds)\n");
-    let _ = writeln!(t, "| | ours | paper |");
-    let _ = writeln!(t, "| --- | --- | --- |");
+    section_table(&mut t, "Result (mean ± sd over seeds)", &["", "ours", "paper"]);
     if a.success_rate.is_some() {
         let _ = writeln!(
             t,
@@ -474,12 +476,17 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
         pm(a.axis_switches, 1.0, 1)
     );
     if !a.steps.is_empty() {
-        let _ = writeln!(t, "\n## Per step\n");
-        let _ = writeln!(
-            t,
-            "| # | setpoint [mm] | reached [%] | response [s] | min dist [mm] |"
+        section_table(
+            &mut t,
+            "Per step",
+            &[
+                "#",
+                "setpoint [mm]",
+                "reached [%]",
+                "response [s]",
+                "min dist [mm]",
+            ],
         );
-        let _ = writeln!(t, "| --- | --- | --- | --- | --- |");
         for s in &a.steps {
             let _ = writeln!(
                 t,
@@ -530,4 +537,24 @@ pub(super) fn headline(settings: &Settings, results: &[RunResult]) -> String {
             PAPER.bci_mean_response_time_secs
         ),
     }
+}
+
+/// A Markdown section heading and a table's header row and rule under it.
+pub(super) fn section_table(t: &mut String, title: &str, columns: &[&str]) {
+    let _ = writeln!(t, "\n## {title}\n");
+    table_head(t, columns);
+}
+
+/// A Markdown table's header row and rule (an empty column name leaves an empty cell).
+pub(super) fn table_head(t: &mut String, columns: &[&str]) {
+    for c in columns {
+        t.push_str("| ");
+        t.push_str(c);
+        if !c.is_empty() {
+            t.push(' ');
+        }
+    }
+    t.push_str("|\n|");
+    t.push_str(&" --- |".repeat(columns.len()));
+    t.push('\n');
 }
