@@ -13,7 +13,6 @@
 mod support;
 
 use std::path::PathBuf;
-use std::process::Command;
 
 use clap::Parser;
 use softbci_server::experiment::{self, ExperimentArgs, Speed};
@@ -77,8 +76,8 @@ fn out_dir(name: &str) -> PathBuf {
 fn the_issue_command_line_writes_decoding_and_control_figures_side_by_side() {
     let out = out_dir("cli");
     let dir = subject("SOFTBCI_EEG_GOOD", "S007");
-    let run = Command::new(env!("CARGO_BIN_EXE_softbci"))
-        .args([
+    let v = experiment_report(
+        &[
             "experiment",
             "setpoint",
             "--participant",
@@ -98,12 +97,9 @@ fn the_issue_command_line_writes_decoding_and_control_figures_side_by_side() {
             "--step-secs",
             "30",
             "--no-figures",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    let v = experiment_report(&run, &out);
+        ],
+        &out,
+    );
     let num = |p: &str| v.pointer(p).and_then(serde_json::Value::as_f64);
     let sr = num("/success_rate").unwrap();
     assert!((0.0..=1.0).contains(&sr), "{sr}");

@@ -17,7 +17,7 @@ mod openapi;
 use std::time::Duration;
 
 use axum::http::StatusCode;
-use support::{Rig, call_with};
+use support::{Rig, TOKEN, call_with};
 
 static RIGS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
@@ -46,6 +46,16 @@ async fn call(
     let auth = token.map(|t| format!("Bearer {t}"));
     let headers: Vec<(&str, &str)> = auth.iter().map(|a| ("authorization", a.as_str())).collect();
     call_with(rig, method, path, &headers, body).await
+}
+
+/// A POST with the operator token and a JSON body.
+async fn post(rig: &Rig, path: &str, body: &str) -> (StatusCode, serde_json::Value) {
+    call(rig, "POST", path, Some(TOKEN), Some(body)).await
+}
+
+/// A PUT with the operator token and a JSON body.
+async fn put(rig: &Rig, path: &str, body: &str) -> (StatusCode, serde_json::Value) {
+    call(rig, "PUT", path, Some(TOKEN), Some(body)).await
 }
 
 /// Waits (5 s at most) until the published state satisfies `f`; returns it.

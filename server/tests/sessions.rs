@@ -35,6 +35,11 @@ async fn call(
     call_with(rig, method, path, &[("authorization", auth.as_str())], body).await
 }
 
+/// A POST with the operator token and a JSON body.
+async fn post(rig: &Rig, path: &str, body: &str) -> (StatusCode, serde_json::Value) {
+    call(rig, "POST", path, Some(body)).await
+}
+
 /// Waits until the session `folder` has been seen running and then ended.
 async fn wait_until_done(rig: &Rig, folder: &str, limit: Duration) {
     let start = Instant::now();
@@ -55,11 +60,16 @@ async fn wait_until_done(rig: &Rig, folder: &str, limit: Duration) {
     }
 }
 
+/// Starts the session `body` describes; returns its folder.
+async fn start_session(rig: &Rig, body: &str) -> String {
+    let (s, info) = post(rig, "/api/sessions", body).await;
+    assert_eq!(s, StatusCode::CREATED, "{info}");
+    info["folder"].as_str().unwrap().to_owned()
+}
+
 /// Starts the session `body` describes and waits until it ends; returns its folder.
 async fn record_session(rig: &Rig, body: &str) -> String {
-    let (s, info) = call(rig, "POST", "/api/sessions", Some(body)).await;
-    assert_eq!(s, StatusCode::CREATED, "{info}");
-    let folder = info["folder"].as_str().unwrap().to_owned();
+    let folder = start_session(rig, body).await;
     wait_until_done(rig, &folder, Duration::from_secs(60)).await;
     folder
 }

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 
-use super::{call, rig, rig_with, state_where};
+use super::{call, put, rig, rig_with, state_where};
 use crate::support::{TOKEN, call_with};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -192,18 +192,11 @@ async fn bodies_other_than_the_documented_json_object_are_refused_and_change_not
     }
     // Not JSON at all stays 400.
     for body in ["nul", "[1,", "", "{\"enabled\":true} x"] {
-        let (s, json) = call(&rig, "PUT", "/api/keyboard", t, Some(body)).await;
+        let (s, json) = put(&rig, "/api/keyboard", body).await;
         assert_eq!(s, StatusCode::BAD_REQUEST, "{body:?}: {json}");
     }
     // The object form works.
-    let (s, _) = call(
-        &rig,
-        "PUT",
-        "/api/setpoint",
-        t,
-        Some(r#"{"goal_m":[0.01,0.12]}"#),
-    )
-    .await;
+    let (s, _) = put(&rig, "/api/setpoint", r#"{"goal_m":[0.01,0.12]}"#).await;
     assert_eq!(s, StatusCode::OK);
     let after = state_where(&rig, "the goal set", |s| {
         s["goal_m"] == serde_json::json!([0.01, 0.12])

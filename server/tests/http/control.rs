@@ -5,35 +5,24 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 
-use super::{call, rig, state_where};
+use super::{call, post, put, rig, state_where};
 use crate::support::TOKEN;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn impedance_accepts_the_three_forms_and_rejects_invalid_values_unchanged() {
     let rig = rig();
-    let t = Some(TOKEN);
-    let (s, g) = call(
-        &rig,
-        "PUT",
-        "/api/impedance",
-        t,
-        Some(r#"{"mode":"oriented","k_perp_n_per_m":500,"k_par_n_per_m":50,"theta_perp_rad":1.31,"kd_ns_per_m":1.5}"#),
-    )
-    .await;
+    let oriented = r#"{"mode":"oriented","k_perp_n_per_m":500,"k_par_n_per_m":50,"theta_perp_rad":1.31,"kd_ns_per_m":1.5}"#;
+    let (s, g) = put(&rig, "/api/impedance", oriented).await;
     assert_eq!(s, StatusCode::OK, "{g}");
     // The paper's ADL stiffness: [[79.9, 112.1], [112.1, 470.1]] N/m.
     let kp = &g["kp_n_per_m"];
     for (got, want) in [(&kp[0][0], 79.9), (&kp[0][1], 112.1), (&kp[1][1], 470.1)] {
         assert!((got.as_f64().unwrap() - want).abs() < 0.05, "{kp}");
     }
-    let (s, _) = call(
+    let (s, _) = put(
         &rig,
-        "PUT",
         "/api/impedance",
-        t,
-        Some(
-            r#"{"mode":"matrix","kp_n_per_m":[[200,10],[10,300]],"kd_ns_per_m":[[1.5,0],[0,1.5]]}"#,
-        ),
+        r#"{"mode":"matrix","kp_n_per_m":[[200,10],[10,300]],"kd_ns_per_m":[[1.5,0],[0,1.5]]}"#,
     )
     .await;
     assert_eq!(s, StatusCode::OK);
@@ -48,14 +37,14 @@ async fn impedance_accepts_the_three_forms_and_rejects_invalid_values_unchanged(
         r#"{"mode":"isotropic","kp_n_per_m":300,"kd_ns_per_m":1.5,"ki":2}"#,
         r#"{"mode":"pid","kp_n_per_m":300}"#,
     ] {
-        let (s, json) = call(&rig, "PUT", "/api/impedance", t, Some(bad)).await;
+        let (s, json) = put(&rig, "/api/impedance", bad).await;
         assert!(
             s == StatusCode::UNPROCESSABLE_ENTITY || s == StatusCode::BAD_REQUEST,
             "{bad}: {s}"
         );
         assert!(json["error"].is_string(), "{bad}: {json}");
     }
-    let (s, _) = call(&rig, "PUT", "/api/impedance", t, Some("{not json")).await;
+    let (s, _) = put(&rig, "/api/impedance", "{not json").await;
     assert_eq!(s, StatusCode::BAD_REQUEST);
     let (_, after) = call(&rig, "GET", "/api/impedance", None, None).await;
     assert_eq!(after, cur, "a rejected request changed the gains");
@@ -64,15 +53,7 @@ async fn impedance_accepts_the_three_forms_and_rejects_invalid_values_unchanged(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn planner_updates_merge_and_out_of_range_values_are_422() {
     let rig = rig();
-    let t = Some(TOKEN);
-    let (s, p) = call(
-        &rig,
-        "PUT",
-        "/api/planner",
-        t,
-        Some(r#"{"dead_band":0.1,"step_mm":0.3}"#),
-    )
-    .await;
+    let (s, p) = put(&rig, "/api/planner", r#"{"dead_band":0.1,"step_mm":0.3}"#).await;
     assert_eq!(s, StatusCode::OK, "{p}");
     assert_eq!(p["dead_band"], 0.1);
     assert!((p["step_mm"].as_f64().unwrap() - 0.3).abs() < 1e-12);
@@ -85,7 +66,7 @@ async fn planner_updates_merge_and_out_of_range_values_are_422() {
         r#"{"jaw_window_labels":0}"#,
         r#"{"speed":3}"#,
     ] {
-        let (s, json) = call(&rig, "PUT", "/api/planner", t, Some(bad)).await;
+        let (s, json) = put(&rig, "/api/planner", bad).await;
         assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{bad}: {json}");
     }
     let (_, now) = call(&rig, "GET", "/api/planner", None, None).await;
@@ -185,24 +166,16 @@ async fn estop_without_a_token_stops_actuation_makes_safe_once_and_resume_restar
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn keyboard_mode_moves_the_attractor_only_when_enabled() {
     let rig = rig();
-    let t = Some(TOKEN);
-    let (s, _) = call(&rig, "POST", "/api/key", t, Some(r#"{"key":"positive"}"#)).await;
+    let (s, _) = post(&rig, "/api/key", r#"{"key":"positive"}"#).await;
     assert_eq!(s, StatusCode::CONFLICT);
-    let (s, _) = call(&rig, "PUT", "/api/keyboard", t, Some(r#"{"enabled":true}"#)).await;
+    let (s, _) = put(&rig, "/api/keyboard", r#"{"enabled":true}"#).await;
     assert_eq!(s, StatusCode::OK);
-    let (s, _) = call(
-        &rig,
-        "PUT",
-        "/api/attractor",
-        t,
-        Some(r#"{"attractor_m":[0.0,0.15]}"#),
-    )
-    .await;
+    let (s, _) = put(&rig, "/api/attractor", r#"{"attractor_m":[0.0,0.15]}"#).await;
     assert_eq!(s, StatusCode::OK);
     tokio::time::sleep(Duration::from_millis(60)).await;
     let (_, before) = call(&rig, "GET", "/api/state", None, None).await;
     for _ in 0..5 {
-        let (s, _) = call(&rig, "POST", "/api/key", t, Some(r#"{"key":"positive"}"#)).await;
+        let (s, _) = post(&rig, "/api/key", r#"{"key":"positive"}"#).await;
         assert_eq!(s, StatusCode::OK);
     }
     tokio::time::sleep(Duration::from_millis(60)).await;
@@ -300,43 +273,15 @@ async fn presets_switch_lock_and_refuse_bad_input_with_nothing_changed() {
     );
 
     // Locked: a switch is 409; unlocked it goes through and the stiffness arrives at `press`.
-    let (s, p) = call(
-        &rig,
-        "PUT",
-        "/api/presets/lock",
-        t,
-        Some(r#"{"locked":true}"#),
-    )
-    .await;
+    let (s, p) = put(&rig, "/api/presets/lock", r#"{"locked":true}"#).await;
     assert_eq!(
         (s, &p["locked"]),
         (StatusCode::OK, &serde_json::json!(true))
     );
-    let (s, body) = call(
-        &rig,
-        "POST",
-        "/api/presets/select",
-        t,
-        Some(r#"{"name":"press"}"#),
-    )
-    .await;
+    let (s, body) = post(&rig, "/api/presets/select", r#"{"name":"press"}"#).await;
     assert_eq!(s, StatusCode::CONFLICT, "{body}");
-    call(
-        &rig,
-        "PUT",
-        "/api/presets/lock",
-        t,
-        Some(r#"{"locked":false}"#),
-    )
-    .await;
-    let (s, p) = call(
-        &rig,
-        "POST",
-        "/api/presets/select",
-        t,
-        Some(r#"{"name":"press"}"#),
-    )
-    .await;
+    put(&rig, "/api/presets/lock", r#"{"locked":false}"#).await;
+    let (s, p) = post(&rig, "/api/presets/select", r#"{"name":"press"}"#).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(p["active"], "press");
     tokio::time::sleep(Duration::from_millis(800)).await;
@@ -350,14 +295,7 @@ async fn presets_switch_lock_and_refuse_bad_input_with_nothing_changed() {
 
     // E-stopped: a switch is 409 and the gains stay at `press`.
     call(&rig, "POST", "/api/estop", t, None).await;
-    let (s, body) = call(
-        &rig,
-        "POST",
-        "/api/presets/select",
-        t,
-        Some(r#"{"name":"free"}"#),
-    )
-    .await;
+    let (s, body) = post(&rig, "/api/presets/select", r#"{"name":"free"}"#).await;
     assert_eq!(s, StatusCode::CONFLICT, "{body}");
     assert!(body.to_string().contains("resume"), "{body}");
     assert_eq!(call(&rig, "GET", "/api/impedance", None, None).await.1, g);

@@ -8,7 +8,7 @@ use futures_util::StreamExt;
 use softbci_server::config::Config;
 use tokio_util::sync::CancellationToken;
 
-use super::{call, rig, rig_with};
+use super::{call, post, rig, rig_with};
 use crate::support::TOKEN;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -77,12 +77,10 @@ async fn a_calibration_follows_the_configured_graz_timings() {
     );
     let mut markers = rig.state.live.markers.subscribe();
     // The request's trials_per_class overrides the configured 7.
-    let (s, info) = call(
+    let (s, info) = post(
         &rig,
-        "POST",
         "/api/sessions",
-        Some(TOKEN),
-        Some(r#"{"kind":"imagery_calibration","trials_per_class":2,"seed":5}"#),
+        r#"{"kind":"imagery_calibration","trials_per_class":2,"seed":5}"#,
     )
     .await;
     assert_eq!(s, StatusCode::CREATED, "{info}");
@@ -147,12 +145,10 @@ async fn a_calibration_follows_the_configured_graz_timings() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_live_adl_session_simulates_the_button_and_measures_the_spray() {
     let rig = rig_with("[server]\nclock_speed = 20.0\n[session]\nautostart = \"none\"\n");
-    let (s, info) = call(
+    let (s, info) = post(
         &rig,
-        "POST",
         "/api/sessions",
-        Some(TOKEN),
-        Some(r#"{"kind":"adl_task","duration_secs":90}"#),
+        r#"{"kind":"adl_task","duration_secs":90}"#,
     )
     .await;
     assert_eq!(s, StatusCode::CREATED, "{info}");

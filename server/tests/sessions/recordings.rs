@@ -5,43 +5,28 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 
-use super::{SPED_UP_SIGNAL, call, record_session, rig, wait_until_done};
+use super::{SPED_UP_SIGNAL, call, post, record_session, rig, start_session, wait_until_done};
 use crate::support::experiment_report;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn calibrate_train_accept_and_drive_then_replay_identically() {
     let rig = rig("flow", SPED_UP_SIGNAL);
     // Imagery calibration, 20 trials per class (≈ 4 min of session, ≈ 5 s at ×50).
-    let (s, info) = call(
+    let imagery = start_session(
         &rig,
-        "POST",
-        "/api/sessions",
-        Some(r#"{"kind":"imagery_calibration","trials_per_class":20,"seed":3,"note":"P01"}"#),
+        r#"{"kind":"imagery_calibration","trials_per_class":20,"seed":3,"note":"P01"}"#,
     )
     .await;
-    assert_eq!(s, StatusCode::CREATED, "{info}");
-    let imagery = info["folder"].as_str().unwrap().to_owned();
     // A second session while one runs: 409 with a message, nothing lost.
-    let (s, err) = call(
-        &rig,
-        "POST",
-        "/api/sessions",
-        Some(r#"{"kind":"free_control"}"#),
-    )
-    .await;
+    let (s, err) = post(&rig, "/api/sessions", r#"{"kind":"free_control"}"#).await;
     assert_eq!(s, StatusCode::CONFLICT);
     assert!(err["error"].as_str().unwrap().contains(&imagery), "{err}");
     wait_until_done(&rig, &imagery, Duration::from_secs(60)).await;
-    let (s, jaw) = call(
+    let jaw = record_session(
         &rig,
-        "POST",
-        "/api/sessions",
-        Some(r#"{"kind":"jaw_calibration","trials_per_class":10,"seed":4}"#),
+        r#"{"kind":"jaw_calibration","trials_per_class":10,"seed":4}"#,
     )
     .await;
-    assert_eq!(s, StatusCode::CREATED);
-    let jaw = jaw["folder"].as_str().unwrap().to_owned();
-    wait_until_done(&rig, &jaw, Duration::from_secs(60)).await;
 
     let (_, list) = call(&rig, "GET", "/api/sessions", None).await;
     let list = list.as_array().unwrap();
@@ -59,49 +44,39 @@ async fn calibrate_train_accept_and_drive_then_replay_identically() {
     assert_eq!(cal["note"], "P01");
 
     // Too few trials / wrong kind / unknown session: 422 with the reason.
-    let (s, e) = call(
-        &rig,
-        "POST",
-        "/api/train",
-        Some(&format!(r#"{{"imagery":["{jaw}"]}}"#)),
-    )
-    .await;
+    let (s, e) = post(&rig, "/api/train", &format!(r#"{{"imagery":["{jaw}"]}}"#)).await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(
         e["error"].as_str().unwrap().contains("jaw_calibration"),
         "{e}"
     );
     // A folder that is not a session is not found.
-    let (s, e) = call(&rig, "POST", "/api/train", Some(r#"{"imagery":["nope"]}"#)).await;
+    let (s, e) = post(&rig, "/api/train", r#"{"imagery":["nope"]}"#).await;
     assert_eq!(s, StatusCode::NOT_FOUND, "{e}");
-    let (s, e) = call(&rig, "POST", "/api/train", Some("{}")).await;
+    let (s, e) = post(&rig, "/api/train", "{}").await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
 
     // Class priors: a name that does not exist is refused and names the field; `empirical` is
     // honoured and stored with the model; the default is balanced.
-    let (s, e) = call(
+    let (s, e) = post(
         &rig,
-        "POST",
         "/api/train",
-        Some(&format!(r#"{{"imagery":["{imagery}"],"prior":"uniform"}}"#)),
+        &format!(r#"{{"imagery":["{imagery}"],"prior":"uniform"}}"#),
     )
     .await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
     assert!(e["error"].as_str().unwrap().contains("prior"), "{e}");
-    let (s, emp) = call(
+    let (s, emp) = post(
         &rig,
-        "POST",
         "/api/train",
-        Some(&format!(
-            r#"{{"imagery":["{imagery}"],"prior":"empirical"}}"#
-        )),
+        &format!(r#"{{"imagery":["{imagery}"],"prior":"empirical"}}"#),
     )
     .await;
     assert_eq!(s, StatusCode::OK, "{emp}");
     assert_eq!(emp["report"]["config"]["prior"], "empirical");
 
     let body = format!(r#"{{"imagery":["{imagery}"],"jaw":["{jaw}"]}}"#);
-    let (s, trained) = call(&rig, "POST", "/api/train", Some(&body)).await;
+    let (s, trained) = post(&rig, "/api/train", &body).await;
     assert_eq!(s, StatusCode::OK, "{trained}");
     let report = &trained["report"];
     assert_eq!(report["config"]["prior"], "balanced");
@@ -120,11 +95,10 @@ async fn calibrate_train_accept_and_drive_then_replay_identically() {
             > 0.8
     );
     let id = trained["training_id"].as_str().unwrap().to_owned();
-    let (s, model) = call(
+    let (s, model) = post(
         &rig,
-        "POST",
         "/api/model/accept",
-        Some(&format!(r#"{{"training_id":"{id}"}}"#)),
+        &format!(r#"{{"training_id":"{id}"}}"#),
     )
     .await;
     assert_eq!(s, StatusCode::OK, "{model}");
@@ -132,15 +106,7 @@ async fn calibrate_train_accept_and_drive_then_replay_identically() {
     assert_eq!(model["imagery"], true);
 
     // Free control with a goal: the accepted decoder moves the attractor.
-    let (s, free) = call(
-        &rig,
-        "POST",
-        "/api/sessions",
-        Some(r#"{"kind":"free_control"}"#),
-    )
-    .await;
-    assert_eq!(s, StatusCode::CREATED);
-    let free = free["folder"].as_str().unwrap().to_owned();
+    let free = start_session(&rig, r#"{"kind":"free_control"}"#).await;
     call(
         &rig,
         "PUT",
@@ -287,18 +253,13 @@ async fn softbci_calibration_sessions_serve_as_the_real_eeg_participants_recordi
     let subject = rig.dir.join("subject");
     std::fs::create_dir_all(&subject).unwrap();
     for (run, trials, seed) in [("R01", 20, 11), ("R02", 10, 12)] {
-        let (s, info) = call(
+        let folder = record_session(
             &rig,
-            "POST",
-            "/api/sessions",
-            Some(&format!(
+            &format!(
                 r#"{{"kind":"imagery_calibration","trials_per_class":{trials},"seed":{seed}}}"#
-            )),
+            ),
         )
         .await;
-        assert_eq!(s, StatusCode::CREATED, "{info}");
-        let folder = info["folder"].as_str().unwrap().to_owned();
-        wait_until_done(&rig, &folder, Duration::from_secs(60)).await;
         std::fs::copy(
             rig.dir.join(&folder).join("eeg.edf"),
             subject.join(format!("P01{run}.edf")),
@@ -306,16 +267,14 @@ async fn softbci_calibration_sessions_serve_as_the_real_eeg_participants_recordi
         .unwrap();
     }
     let out = rig.dir.join("out");
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_softbci"))
-        .args([
+    let v = experiment_report(
+        &[
             "experiment",
             "setpoint",
             "--participant",
             "eeg",
             "--eeg-dir",
-        ])
-        .arg(&subject)
-        .args([
+            subject.to_str().unwrap(),
             "--eeg-classes",
             "cue/rest=rest,cue/imagery=imagery",
             "--eeg-train-runs",
@@ -327,12 +286,9 @@ async fn softbci_calibration_sessions_serve_as_the_real_eeg_participants_recordi
             "--step-secs",
             "20",
             "--no-figures",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    let v = experiment_report(&run, &out);
+        ],
+        &out,
+    );
     let num = |p: &str| v.pointer(p).and_then(serde_json::Value::as_f64);
     // The simulated participant's synthetic EEG decodes well (CV ≈ 0.87 in docs/results.md).
     let cv = num("/calibration_cv_balanced_accuracy").unwrap();

@@ -5,7 +5,9 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 
-use super::{SPED_UP_LABEL, SPED_UP_SIGNAL, call, record_session, rig, wait_until_done};
+use super::{
+    SPED_UP_LABEL, SPED_UP_SIGNAL, call, record_session, rig, start_session, wait_until_done,
+};
 use crate::support::get_page;
 
 /// The raw journal lines as JSON values (for checks that do not go through the report's code).
@@ -22,15 +24,7 @@ async fn a_control_session_report_states_the_metrics_of_its_journal() {
     use softbci_server::metrics::{RunMetrics, setpoint_of_trace};
     let rig = rig("report", SPED_UP_LABEL);
     let step_secs = 8.0;
-    let (s, info) = call(
-        &rig,
-        "POST",
-        "/api/sessions",
-        Some(r#"{"kind":"setpoint_regulation","step_secs":8}"#),
-    )
-    .await;
-    assert_eq!(s, StatusCode::CREATED, "{info}");
-    let folder = info["folder"].as_str().unwrap().to_owned();
+    let folder = start_session(&rig, r#"{"kind":"setpoint_regulation","step_secs":8}"#).await;
     // While it records, the report says so (and shows what is there).
     let (s, _, page) = get_page(&rig, &format!("/api/sessions/{folder}/report")).await;
     assert_eq!(s, StatusCode::OK);

@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use axum::http::StatusCode;
 
-use super::{SPED_UP_LABEL, call, rig, wait_until_done};
+use super::{SPED_UP_LABEL, call, post, rig, start_session, wait_until_done};
 use crate::support::Rig;
 
 /// A short study: one imagery calibration of 2 trials per class, nine 1 s setpoints, a 2 s ADL.
@@ -25,12 +25,23 @@ async fn study(rig: &Rig) -> serde_json::Value {
 
 async fn next(rig: &Rig, step: &str) -> (StatusCode, serde_json::Value) {
     let body = serde_json::json!({ "step": step }).to_string();
-    call(rig, "POST", "/api/study/next", Some(&body)).await
+    post(rig, "/api/study/next", &body).await
+}
+
+/// Starts `step`, the protocol's `index`th; returns the study and the step's session folder.
+async fn start_step(rig: &Rig, step: &str, index: usize) -> (serde_json::Value, String) {
+    let (s, running) = next(rig, step).await;
+    assert_eq!(s, StatusCode::OK, "{running}");
+    let folder = running["steps"][index]["sessions"][0]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    (running, folder)
 }
 
 /// Sends a request that must be refused with `status`, its message containing `says`.
 async fn refused(rig: &Rig, path: &str, body: &str, status: StatusCode, says: &str) {
-    let (s, e) = call(rig, "POST", path, Some(body)).await;
+    let (s, e) = post(rig, path, body).await;
     assert_eq!(s, status, "POST {path} {body}: {e}");
     let msg = e["error"].as_str().unwrap_or_default();
     assert!(msg.contains(says), "{says:?} in {e}");
@@ -66,7 +77,7 @@ async fn a_study_refuses_bad_codes_and_steps_out_of_order_and_changes_nothing() 
     refused(&rig, "/api/study/next", NEXT_CAL, CONFLICT, "no study").await;
 
     // The default protocol: the paper's seven steps.
-    let (s, started) = call(&rig, "POST", "/api/study", Some(r#"{"participant":"P07"}"#)).await;
+    let (s, started) = post(&rig, "/api/study", r#"{"participant":"P07"}"#).await;
     assert_eq!(s, StatusCode::CREATED, "{started}");
     let ids: Vec<&str> = started["steps"]
         .as_array()
@@ -109,30 +120,21 @@ async fn a_study_refuses_bad_codes_and_steps_out_of_order_and_changes_nothing() 
     let p08 = r#"{"participant":"P08"}"#;
     refused(&rig, "/api/study", p08, CONFLICT, "not finished").await;
     // A session outside the study is running: the step cannot start, nothing changes.
-    let (s, free) = call(
-        &rig,
-        "POST",
-        "/api/sessions",
-        Some(r#"{"kind":"free_control"}"#),
-    )
-    .await;
-    assert_eq!(s, StatusCode::CREATED, "{free}");
-    let running = free["folder"].as_str().unwrap();
-    refused(&rig, "/api/study/next", NEXT_CAL, CONFLICT, running).await;
+    let running = start_session(&rig, r#"{"kind":"free_control"}"#).await;
+    refused(&rig, "/api/study/next", NEXT_CAL, CONFLICT, &running).await;
     assert_eq!(study(&rig).await, started);
     let (_, state) = call(&rig, "GET", "/api/state", None).await;
     assert_eq!(
-        state["session"]["folder"], free["folder"],
+        state["session"]["folder"], running,
         "the running session kept"
     );
     // Skipping needs a reason; with one it is recorded.
     let no_reason = r#"{"step":"calibrate_imagery","reason":""}"#;
     refused(&rig, "/api/study/skip", no_reason, UNPROCESSABLE, "reason").await;
-    let (s, skipped) = call(
+    let (s, skipped) = post(
         &rig,
-        "POST",
         "/api/study/skip",
-        Some(r#"{"step":"calibrate_imagery","reason":"cap not fitted"}"#),
+        r#"{"step":"calibrate_imagery","reason":"cap not fitted"}"#,
     )
     .await;
     assert_eq!(s, StatusCode::OK, "{skipped}");
@@ -145,28 +147,18 @@ async fn a_study_refuses_bad_codes_and_steps_out_of_order_and_changes_nothing() 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_study_and_its_sessions_survive_a_restart_and_manifests_name_the_step() {
     let rig = rig("study-restart", SPED_UP_LABEL);
-    let (s, started) = call(&rig, "POST", "/api/study", Some(SHORT_STUDY)).await;
+    let (s, started) = post(&rig, "/api/study", SHORT_STUDY).await;
     assert_eq!(s, StatusCode::CREATED, "{started}");
     let id = started["id"].as_str().unwrap().to_owned();
-    let (s, running) = next(&rig, "calibrate_imagery").await;
-    assert_eq!(s, StatusCode::OK, "{running}");
+    let (running, cal) = start_step(&rig, "calibrate_imagery", 0).await;
     assert_eq!(running["steps"][0]["status"], "running");
-    let cal = running["steps"][0]["sessions"][0]
-        .as_str()
-        .unwrap()
-        .to_owned();
     // Running: the step cannot be started again, nor skipped.
     refused(&rig, "/api/study/next", NEXT_CAL, CONFLICT, "is running").await;
     wait_until_done(&rig, &cal, Duration::from_secs(60)).await;
     let done = study(&rig).await;
     assert_eq!(done["steps"][0]["status"], "done", "{done}");
     assert_eq!(done["next"], 1);
-    let (s, running) = next(&rig, "setpoints").await;
-    assert_eq!(s, StatusCode::OK, "{running}");
-    let setpoints = running["steps"][1]["sessions"][0]
-        .as_str()
-        .unwrap()
-        .to_owned();
+    let (_, setpoints) = start_step(&rig, "setpoints", 1).await;
     wait_until_done(&rig, &setpoints, Duration::from_secs(60)).await;
 
     // The manifests carry the participant and the step; the list shows them.
@@ -206,18 +198,13 @@ async fn a_study_and_its_sessions_survive_a_restart_and_manifests_name_the_step(
     // It goes on where it stopped.
     let done_step = r#"{"step":"setpoints"}"#;
     refused(&rig, "/api/study/next", done_step, CONFLICT, "is not next").await;
-    let (s, running) = next(&rig, "adl").await;
-    assert_eq!(s, StatusCode::OK, "{running}");
-    let adl = running["steps"][2]["sessions"][0]
-        .as_str()
-        .unwrap()
-        .to_owned();
+    let (_, adl) = start_step(&rig, "adl", 2).await;
     wait_until_done(&rig, &adl, Duration::from_secs(60)).await;
     let end = study(&rig).await;
     assert_eq!(end["complete"], true, "{end}");
     assert_eq!(end["next"], serde_json::Value::Null);
     // Once complete, a new study may start; the old file stays.
-    let (s, second) = call(&rig, "POST", "/api/study", Some(r#"{"participant":"P08"}"#)).await;
+    let (s, second) = post(&rig, "/api/study", r#"{"participant":"P08"}"#).await;
     assert_eq!(s, StatusCode::CREATED, "{second}");
     let files = std::fs::read_dir(rig.dir.join("studies")).unwrap().count();
     assert_eq!(files, 2, "both studies kept");
@@ -247,14 +234,9 @@ async fn a_step_cut_short_by_a_restart_runs_again_and_both_sessions_stay() {
     let rig = rig("study-cut", SPED_UP_LABEL);
     // 100 trials per class: ≈ 35 min of protocol, still recording at the restart.
     let body = SHORT_STUDY.replace("\"trials_per_class\":2", "\"trials_per_class\":100");
-    let (s, started) = call(&rig, "POST", "/api/study", Some(&body)).await;
+    let (s, started) = post(&rig, "/api/study", &body).await;
     assert_eq!(s, StatusCode::CREATED, "{started}");
-    let (s, running) = next(&rig, "calibrate_imagery").await;
-    assert_eq!(s, StatusCode::OK, "{running}");
-    let first = running["steps"][0]["sessions"][0]
-        .as_str()
-        .unwrap()
-        .to_owned();
+    let (_, first) = start_step(&rig, "calibrate_imagery", 0).await;
 
     let rig = rig.restart(SPED_UP_LABEL);
     let after = study(&rig).await;

@@ -113,9 +113,15 @@ pub async fn get_page(rig: &Rig, path: &str) -> (StatusCode, String, String) {
     (status, ctype, String::from_utf8(bytes.to_vec()).unwrap())
 }
 
-/// `report.json` of a `softbci experiment` run that wrote into `out`; panics with the run's
-/// stderr if it failed.
-pub fn experiment_report(run: &std::process::Output, out: &Path) -> serde_json::Value {
+/// `report.json` of `softbci <args> --out <out>` (a `softbci experiment` run); panics with the
+/// run's stderr if it failed.
+pub fn experiment_report(args: &[&str], out: &Path) -> serde_json::Value {
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_softbci"))
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
     assert!(
         run.status.success(),
         "{}",
