@@ -16,11 +16,7 @@ use softbci_core::nalgebra::Matrix3;
 #[path = "support/golden.rs"]
 mod golden;
 
-use golden::{golden, vec_f64};
-
-fn rows(v: &Value) -> Vec<Vec<f64>> {
-    v.as_array().unwrap().iter().map(vec_f64).collect()
-}
+use golden::{golden, labels, rows, vec_f64, vec_u64};
 
 fn matrix3(v: &Value) -> Matrix3<f64> {
     let r = rows(v);
@@ -31,12 +27,7 @@ fn matrix3(v: &Value) -> Matrix3<f64> {
 fn lda_matches_scikit_learn() {
     let g = golden("lda.json");
     let x = rows(&g["x"]);
-    let y: Vec<bool> = g["y"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64() == Some(1))
-        .collect();
+    let y = labels(&g["y"]);
     let xt = rows(&g["x_test"]);
     let cases = g["cases"].as_array().unwrap();
     assert_eq!(
@@ -103,12 +94,7 @@ fn lda_matches_scikit_learn() {
 fn ledoit_wolf_shrinkage_matches_scikit_learn() {
     let g = golden("lda.json");
     let x = rows(&g["x"]);
-    let y: Vec<u64> = g["y"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
+    let y = vec_u64(&g["y"]);
     let want = vec_f64(&g["lw_shrinkage_per_class"]);
     for (k, w) in want.iter().enumerate() {
         let class: Vec<Vec<f64>> = x
@@ -207,18 +193,8 @@ fn fastica_matches_scikit_learn_up_to_sign_and_order() {
 #[test]
 fn metrics_match_scikit_learn_and_scipy() {
     let g = golden("metrics.json");
-    let truth: Vec<bool> = g["y_true"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64() == Some(1))
-        .collect();
-    let pred: Vec<bool> = g["y_pred"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64() == Some(1))
-        .collect();
+    let truth = labels(&g["y_true"]);
+    let pred = labels(&g["y_pred"]);
     let score = vec_f64(&g["score"]);
     let m = binary_metrics(&truth, &pred, &score);
     let close = |a: f64, key: &str| {
@@ -242,17 +218,10 @@ fn metrics_match_scikit_learn_and_scipy() {
         let want = case["ppf95"].as_f64().unwrap() as u64;
         assert_eq!(binom_ppf(0.95, n, p), want, "binom.ppf(0.95, {n}, {p})");
     }
-    let y: Vec<bool> = g["stratified_y"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64() == Some(1))
-        .collect();
-    let folds: Vec<usize> = g["stratified_fold_of"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap() as usize)
+    let y = labels(&g["stratified_y"]);
+    let folds: Vec<usize> = vec_u64(&g["stratified_fold_of"])
+        .into_iter()
+        .map(|v| v as usize)
         .collect();
     assert_eq!(stratified_folds(&y, 5), folds);
 }

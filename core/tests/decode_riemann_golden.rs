@@ -15,13 +15,10 @@ use softbci_core::decode::riemann::{
 use softbci_core::dsp::features::window_covariance;
 use softbci_core::nalgebra::Matrix3;
 
-fn golden() -> Value {
-    let path = format!(
-        "{}/tests/data/golden/riemann.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
-}
+#[path = "support/golden.rs"]
+mod golden;
+
+use golden::{golden, labels};
 
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap()
@@ -33,14 +30,6 @@ fn mat(v: &Value) -> Matrix3<f64> {
 
 fn mats(v: &Value) -> Vec<Matrix3<f64>> {
     v.as_array().unwrap().iter().map(mat).collect()
-}
-
-fn labels(v: &Value) -> Vec<bool> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_u64() == Some(1))
-        .collect()
 }
 
 fn close(a: f64, b: f64, tol: f64, what: &str) {
@@ -63,7 +52,7 @@ fn upper(m: &Matrix3<f64>) -> Vec<f64> {
 
 #[test]
 fn window_covariance_matches_pyriemann_covariances_scm() {
-    let g = golden();
+    let g = golden("riemann.json");
     let cov = mats(&g["cov"]);
     for (w, x) in g["x_first"].as_array().unwrap().iter().enumerate() {
         let n = x[0].as_array().unwrap().len();
@@ -77,7 +66,7 @@ fn window_covariance_matches_pyriemann_covariances_scm() {
 
 #[test]
 fn mean_distance_and_tangent_space_match_pyriemann() {
-    let g = golden();
+    let g = golden("riemann.json");
     let cov = mats(&g["cov"]);
     let cov_t = mats(&g["cov_test"]);
     let mean = mean_riemann(&cov).unwrap();
@@ -119,7 +108,7 @@ fn mean_distance_and_tangent_space_match_pyriemann() {
 
 #[test]
 fn mdm_matches_pyriemann() {
-    let g = golden();
+    let g = golden("riemann.json");
     let cov = mats(&g["cov"]);
     let cov_t = mats(&g["cov_test"]);
     let mdm = Mdm::fit(&cov, &labels(&g["y"])).unwrap();
@@ -148,7 +137,7 @@ fn mdm_matches_pyriemann() {
 
 #[test]
 fn tangent_space_lda_pipeline_matches_pyriemann_with_scikit_learn() {
-    let g = golden();
+    let g = golden("riemann.json");
     let rows: Vec<Vec<f64>> = mats(&g["cov"]).iter().map(upper).collect();
     let fitted = Fitted::fit(
         PipelineKind::Riemann,

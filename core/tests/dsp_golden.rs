@@ -2,12 +2,14 @@
 //! `scripts/golden/generate.py` (scipy 1.17.1). Tolerance: 1e-10 relative to the largest entry.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use softbci_core::dsp::{BandKind, SosFilter, StreamingResampler, butter, iirnotch, resample_poly};
+use softbci_core::dsp::{
+    BandKind, Section, SosFilter, StreamingResampler, butter, iirnotch, resample_poly,
+};
 
 #[path = "support/golden.rs"]
 mod golden;
 
-use golden::{golden, vec_f64};
+use golden::{golden, rows, vec_f64};
 
 /// Largest error relative to the largest reference magnitude.
 fn rel_err(got: &[f64], want: &[f64]) -> f64 {
@@ -23,6 +25,13 @@ fn rel_err(got: &[f64], want: &[f64]) -> f64 {
 }
 
 const TOL: f64 = 1e-10;
+
+/// `x` through a fresh cascade of `sections`.
+fn filtered(sections: Vec<Section>, x: &[f64]) -> Vec<f64> {
+    let mut y = x.to_vec();
+    SosFilter::new(sections).process_in_place(&mut y);
+    y
+}
 
 #[test]
 fn butterworth_designs_and_outputs_match_scipy() {
@@ -48,12 +57,7 @@ fn butterworth_designs_and_outputs_match_scipy() {
             other => panic!("unknown btype {other}"),
         };
         let sos = butter(order, band, fs).unwrap();
-        let want: Vec<Vec<f64>> = case["sos"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(vec_f64)
-            .collect();
+        let want = rows(&case["sos"]);
         assert_eq!(sos.len(), want.len(), "{band:?} N={order}: section count");
         let got_flat: Vec<f64> = sos.iter().flatten().copied().collect();
         let want_flat: Vec<f64> = want.iter().flatten().copied().collect();
@@ -66,10 +70,7 @@ fn butterworth_designs_and_outputs_match_scipy() {
             );
         }
         assert!(rel_err(&got_flat, &want_flat) <= TOL);
-        let mut f = SosFilter::new(sos);
-        let mut y = x.clone();
-        f.process_in_place(&mut y);
-        let e = rel_err(&y, &vec_f64(&case["y"]));
+        let e = rel_err(&filtered(sos, &x), &vec_f64(&case["y"]));
         eprintln!("butter {band:?} N={order} fs={fs}: output rel err {e:.1e}");
         assert!(e <= TOL, "{band:?} N={order} fs={fs}: output rel err {e:e}");
     }
@@ -92,10 +93,7 @@ fn notch_matches_scipy_iirnotch_and_lfilter() {
             .collect();
         let e = rel_err(&s, &ba);
         assert!(e <= TOL, "notch {f0} Hz: coefficients rel err {e:e}");
-        let mut f = SosFilter::new(vec![s]);
-        let mut y = x.clone();
-        f.process_in_place(&mut y);
-        let e = rel_err(&y, &vec_f64(&case["y"]));
+        let e = rel_err(&filtered(vec![s], &x), &vec_f64(&case["y"]));
         assert!(e <= TOL, "notch {f0} Hz fs {fs}: output rel err {e:e}");
     }
 }

@@ -47,12 +47,19 @@ fn velocity(rng: &mut Rng) -> Vec3 {
     )
 }
 
+/// `configurations(n)`, each with a velocity drawn from a generator seeded `seed`.
+fn states(n: usize, seed: u64) -> Vec<(Vec3, Vec3)> {
+    let mut rng = Rng::seed_from_u64(seed);
+    configurations(n)
+        .into_iter()
+        .map(|q| (q, velocity(&mut rng)))
+        .collect()
+}
+
 #[test]
 fn jacobian_and_its_derivative_match_finite_differences() {
     let m = exact();
-    let mut rng = Rng::seed_from_u64(1);
-    for q in configurations(40) {
-        let qd = velocity(&mut rng);
+    for (q, qd) in states(40, 1) {
         let k = m.ee_kinematics(&q, &qd);
         let h = 1e-6;
         for c in 0..3 {
@@ -92,9 +99,7 @@ fn mass_matrix_is_symmetric_positive_definite() {
 #[test]
 fn coriolis_makes_mdot_minus_2c_skew_symmetric() {
     let m = exact();
-    let mut rng = Rng::seed_from_u64(2);
-    for q in configurations(40) {
-        let qd = velocity(&mut rng);
+    for (q, qd) in states(40, 2) {
         let h = 1e-6;
         let mm = m.mass_matrix(&q);
         let mdot = (m.mass_matrix(&(q + qd * h)) - m.mass_matrix(&(q - qd * h))) / (2.0 * h);

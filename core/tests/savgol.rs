@@ -5,6 +5,11 @@
 use softbci_core::estimate::{SavGolDerivative, savgol_derivative_coefficients};
 use softbci_core::nalgebra::SVector;
 
+#[path = "support/golden.rs"]
+mod golden;
+
+use golden::vec_f64;
+
 fn golden() -> serde_json::Value {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -14,21 +19,13 @@ fn golden() -> serde_json::Value {
     serde_json::from_str(&text).expect("golden json")
 }
 
-fn floats(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 #[test]
 fn coefficients_match_scipy_savgol_coeffs() {
     let g = golden();
     for case in g["coefficients"].as_array().unwrap() {
         let n = case["window"].as_u64().unwrap() as usize;
         let p = case["polyorder"].as_u64().unwrap() as usize;
-        let want = floats(&case["coeffs"]);
+        let want = vec_f64(&case["coeffs"]);
         let got = savgol_derivative_coefficients(n, p).unwrap();
         assert_eq!(got.len(), want.len());
         for (k, (a, b)) in got.iter().zip(&want).enumerate() {
@@ -46,16 +43,16 @@ fn coefficients_match_scipy_savgol_coeffs() {
 fn streaming_derivative_matches_scipy_savgol_filter_on_irregular_samples() {
     let g = golden();
     let tr = &g["trajectory"];
-    let t = floats(&tr["t_secs"]);
+    let t = vec_f64(&tr["t_secs"]);
     let values: Vec<SVector<f64, 3>> = tr["values"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|row| SVector::from_column_slice(&floats(row)))
+        .map(|row| SVector::from_column_slice(&vec_f64(row)))
         .collect();
     let mut expected = std::collections::BTreeMap::new();
     for d in tr["derivative"].as_array().unwrap() {
-        expected.insert(d["index"].as_u64().unwrap() as usize, floats(&d["value"]));
+        expected.insert(d["index"].as_u64().unwrap() as usize, vec_f64(&d["value"]));
     }
     let mut sg = SavGolDerivative::<3>::paper().unwrap();
     let mut checked = 0;

@@ -29,23 +29,13 @@ pub fn check_random_configs(ck: &mut Checker, file: &str, doc: &Value) {
     let opspace = model(&params, ModelNumerics::reference(1e-2));
     let exact = model(&params, ModelNumerics::EXACT);
 
-    if let Some(k) = consts.get("K_matrix") {
-        ck.rel(
-            file,
-            "K_matrix",
-            &rows(&plant.stiffness_matrix()),
-            &nums(k),
-            TOL_FORCES,
-        );
-    }
-    if let Some(d) = consts.get("D_matrix") {
-        ck.rel(
-            file,
-            "D_matrix",
-            &rows(&plant.damping_matrix()),
-            &nums(d),
-            TOL_FORCES,
-        );
+    for (key, got) in [
+        ("K_matrix", plant.stiffness_matrix()),
+        ("D_matrix", plant.damping_matrix()),
+    ] {
+        if let Some(want) = consts.get(key) {
+            ck.rel(file, key, &rows(&got), &nums(want), TOL_FORCES);
+        }
     }
     if let Some(x) = consts.get("xi_eq") {
         ck.abs(file, "xi_eq", plant.xi_eq().as_slice(), &nums(x), 1e-15);

@@ -11,6 +11,29 @@ pub fn golden(name: &str) -> Value {
     serde_json::from_str(&text).unwrap()
 }
 
+/// A JSON array of arrays of numbers.
+pub fn rows(v: &Value) -> Vec<Vec<f64>> {
+    v.as_array().unwrap().iter().map(vec_f64).collect()
+}
+
+/// A JSON array of class labels, `1` for the positive class.
+pub fn labels(v: &Value) -> Vec<bool> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64() == Some(1))
+        .collect()
+}
+
+/// A JSON array of whole numbers.
+pub fn vec_u64(v: &Value) -> Vec<u64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect()
+}
+
 /// A JSON array of numbers.
 pub fn vec_f64(v: &Value) -> Vec<f64> {
     v.as_array()
