@@ -11,7 +11,7 @@ use softbci_hardware::dynamixel::bus::{Bus, BusError};
 use softbci_hardware::dynamixel::codec::status_error;
 use softbci_hardware::dynamixel::control_table as ct;
 use softbci_hardware::dynamixel::emulator::{Emulator, EmulatorConfig};
-use softbci_hardware::dynamixel::motors::{calibrate_on_bus, rad_from_ticks};
+use softbci_hardware::dynamixel::motors::{StartInfo, calibrate_on_bus, rad_from_ticks};
 use softbci_hardware::dynamixel::{
     Calibration, DynamixelConfig, DynamixelMotors, ZeroSource, spawn_dynamixel_on_port,
 };
@@ -19,6 +19,7 @@ use softbci_hardware::motor::{
     FaultKind, MotorAngles, MotorBus, MotorDriver, MotorDriverConfig, MotorError, MotorEvent,
     MotorState, PHI_MAX_RAD, ServoStatus, StopReason,
 };
+use softbci_hardware::sink::Sink;
 
 const IDS: [u8; 4] = [21, 22, 23, 24];
 const ZEROS: [i32; 4] = [2000, 2100, 1900, 2048];
@@ -39,6 +40,14 @@ fn config() -> DynamixelConfig {
         reply_timeout_ms: 100,
         ..DynamixelConfig::default()
     }
+}
+
+/// The emulated bus with a driver started on it at [`config`].
+fn started() -> (Emulator, Receiver<MotorEvent>, MotorDriver, StartInfo) {
+    let (emu, port) = emulator();
+    let (tx, rx) = sync_channel(64);
+    let (driver, info) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    (emu, rx, driver, info)
 }
 
 fn next_state(rx: &Receiver<MotorEvent>) -> MotorState {
@@ -116,9 +125,7 @@ fn emulator_speaks_protocol_2_with_a_third_party_master() {
 
 #[test]
 fn start_up_configures_the_servos_and_reads_zeros() {
-    let (emu, port) = emulator();
-    let (tx, rx) = sync_channel(64);
-    let (driver, info) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    let (emu, rx, driver, info) = started();
     assert_eq!(info.zero_ticks, ZEROS);
     assert_eq!(info.models, [(30, 45); 4]);
     for id in IDS {
@@ -144,9 +151,7 @@ fn start_up_configures_the_servos_and_reads_zeros() {
 
 #[test]
 fn each_cycle_reports_its_command_tag_and_when_the_goal_write_had_left() {
-    let (emu, port) = emulator();
-    let (tx, rx) = sync_channel(64);
-    let (driver, _) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    let (emu, rx, driver, _) = started();
     let before = Instant::now();
     driver.try_goal_tagged([0.5, 0.25], 12.5).unwrap();
     let s = next_state(&rx);
@@ -164,9 +169,7 @@ fn each_cycle_reports_its_command_tag_and_when_the_goal_write_had_left() {
 
 #[test]
 fn goals_map_to_the_four_motors_with_handedness_and_read_back() {
-    let (emu, port) = emulator();
-    let (tx, rx) = sync_channel(64);
-    let (driver, _) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    let (emu, rx, driver, _) = started();
     let phi = [0.5, 1.25];
     driver.try_goal(phi).unwrap();
     let s = next_state(&rx);
@@ -203,9 +206,7 @@ fn goals_map_to_the_four_motors_with_handedness_and_read_back() {
 
 #[test]
 fn goals_outside_zero_to_phi_max_are_clamped_before_writing_and_nan_is_never_written() {
-    let (emu, port) = emulator();
-    let (tx, rx) = sync_channel(64);
-    let (driver, _) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    let (emu, rx, driver, _) = started();
     driver.try_goal([-0.7, 9.0]).unwrap();
     let s = next_state(&rx);
     assert!(s.clamped);
@@ -287,9 +288,7 @@ fn a_missing_servo_fails_start_up_naming_it() {
 
 #[test]
 fn an_emulator_that_stops_answering_ends_in_a_fault_with_torque_off() {
-    let (emu, port) = emulator();
-    let (tx, rx) = sync_channel(64);
-    let (driver, _) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    let (emu, rx, driver, _) = started();
     driver.try_goal([0.2, 0.2]).unwrap();
     assert_eq!(next_state(&rx).consecutive_errors, 0);
     emu.set_silent(true);
@@ -312,9 +311,7 @@ fn an_emulator_that_stops_answering_ends_in_a_fault_with_torque_off() {
 
 #[test]
 fn single_corrupted_replies_are_tolerated_and_persistent_corruption_is_a_fault() {
-    let (emu, port) = emulator();
-    let (tx, rx) = sync_channel(64);
-    let (driver, _) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    let (emu, rx, driver, _) = started();
     emu.set_garbage_prefix(&[0x00, 0xFF, 0xFF, 0x13]);
     driver.try_goal([0.1, 0.1]).unwrap();
     assert_eq!(
@@ -375,9 +372,7 @@ fn a_hardware_error_is_a_fault_with_the_servo_named() {
 
 #[test]
 fn estop_and_command_timeout_turn_torque_off() {
-    let (emu, port) = emulator();
-    let (tx, rx) = sync_channel(64);
-    let (driver, _) = spawn_dynamixel_on_port(port, &config(), tx).unwrap();
+    let (emu, rx, driver, _) = started();
     driver.try_goal([0.4, 0.4]).unwrap();
     next_state(&rx);
     driver.estop();
@@ -495,6 +490,15 @@ impl MotorBus for PanickingBus {
     }
 }
 
+/// A driver on `bus` whose commands stay valid for 5 s.
+fn spawn_on(bus: PanickingBus, sink: impl Sink<MotorEvent>) -> MotorDriver {
+    let config = MotorDriverConfig {
+        command_timeout_ms: 5_000,
+        ..MotorDriverConfig::default()
+    };
+    MotorDriver::spawn(bus, config, sink).unwrap()
+}
+
 #[test]
 fn a_panic_in_the_driver_thread_still_makes_the_bus_safe() {
     let panic_on_write = Arc::new(AtomicBool::new(false));
@@ -505,15 +509,7 @@ fn a_panic_in_the_driver_thread_still_makes_the_bus_safe() {
         goals: Arc::new(Mutex::new(Vec::new())),
     };
     let (tx, rx) = sync_channel(16);
-    let driver = MotorDriver::spawn(
-        bus,
-        MotorDriverConfig {
-            command_timeout_ms: 5_000,
-            ..MotorDriverConfig::default()
-        },
-        tx,
-    )
-    .unwrap();
+    let driver = spawn_on(bus, tx);
     driver.try_goal([0.3, 0.6]).unwrap();
     let s = next_state(&rx);
     assert_eq!(s.motor_present_rad.unwrap(), [0.6, -0.6, 0.3, -0.3]);
@@ -549,15 +545,7 @@ fn the_driver_acts_on_the_newest_goal_when_commands_queue_up() {
         }
         softbci_hardware::sink::Delivery::Delivered
     });
-    let driver = MotorDriver::spawn(
-        bus,
-        MotorDriverConfig {
-            command_timeout_ms: 5_000,
-            ..MotorDriverConfig::default()
-        },
-        sink,
-    )
-    .unwrap();
+    let driver = spawn_on(bus, sink);
     driver.try_goal([0.1, 0.1]).unwrap();
     std::thread::sleep(Duration::from_millis(50));
     driver.try_goal([0.2, 0.2]).unwrap();

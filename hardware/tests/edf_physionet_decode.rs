@@ -58,6 +58,14 @@ fn recording(run: &str, cfg: &DecoderConfig) -> TrainingRecording {
     .unwrap()
 }
 
+/// The runs the tests train on: S001's imagery of the right fist and rest (R04, R08, R12).
+fn training_runs(cfg: &DecoderConfig) -> Vec<TrainingRecording> {
+    ["R04", "R08", "R12"]
+        .iter()
+        .map(|r| recording(r, cfg))
+        .collect()
+}
+
 #[test]
 fn s001_right_fist_imagery_vs_rest_reaches_the_target() {
     let cfg = DecoderConfig {
@@ -71,11 +79,7 @@ fn s001_right_fist_imagery_vs_rest_reaches_the_target() {
         prior: ClassPrior::Empirical,
         ..DecoderConfig::paper()
     };
-    let recs: Vec<TrainingRecording> = ["R04", "R08", "R12"]
-        .iter()
-        .map(|r| recording(r, &cfg))
-        .collect();
-    let (model, report) = train(&recs, &cfg).unwrap();
+    let (model, report) = train(&training_runs(&cfg), &cfg).unwrap();
     let im = report.imagery.as_ref().unwrap();
     assert_eq!((im.n_negative_trials, im.n_positive_trials), (45, 22));
     let m = &im.trialwise_cv.trial_metrics;
@@ -121,11 +125,7 @@ fn s001_with_the_default_balanced_priors_recalls_imagery_more_often_and_stays_ab
             prior,
             ..DecoderConfig::paper()
         };
-        let recs: Vec<TrainingRecording> = ["R04", "R08", "R12"]
-            .iter()
-            .map(|r| recording(r, &cfg))
-            .collect();
-        let (_, report) = train(&recs, &cfg).unwrap();
+        let (_, report) = train(&training_runs(&cfg), &cfg).unwrap();
         report.imagery.unwrap().trialwise_cv.trial_metrics
     };
     assert_eq!(DecoderConfig::paper().prior, ClassPrior::Balanced);

@@ -139,20 +139,19 @@ fn pylsl_reads_the_label_cue_and_robot_state_outlets() {
         assert!(out.status.success(), "python inlet failed");
         let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("peer JSON");
         let streams = &json["streams"];
-        let labels: Vec<&str> = streams["t-labels"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|s| s["value"][0].as_str().unwrap())
-            .collect();
+        // The string each sample of a marker stream carried.
+        let strings = |name: &str| -> Vec<&str> {
+            streams[name]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|s| s["value"][0].as_str().unwrap())
+                .collect()
+        };
+        let labels = strings("t-labels");
         assert_eq!(labels.len(), 20);
         assert_eq!(labels[3], "jaw=clench mi=1");
-        let cues: Vec<&str> = streams["t-cues"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|s| s["value"][0].as_str().unwrap())
-            .collect();
+        let cues = strings("t-cues");
         assert_eq!(
             cues,
             (0..20)

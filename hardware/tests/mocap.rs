@@ -276,48 +276,56 @@ fn motive_info() -> ServerInfo {
     }
 }
 
-#[test]
-fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
+/// A fake Motive on a command socket of 127.0.0.1: its port and the thread that runs `serve`.
+fn fake_motive<T: Send + 'static>(
+    serve: impl FnOnce(UdpSocket) -> T + Send + 'static,
+) -> (u16, std::thread::JoinHandle<T>) {
     let motive_cmd = UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = motive_cmd.local_addr().unwrap().port();
     let fake = std::thread::Builder::new()
         .name("fake-motive".into())
-        .spawn(move || {
-            motive_cmd
-                .set_read_timeout(Some(Duration::from_secs(3)))
-                .unwrap();
-            let mut buf = [0u8; 2048];
-            let (n, client) = motive_cmd.recv_from(&mut buf).unwrap();
-            assert!(n >= 4 && u16::from_le_bytes([buf[0], buf[1]]) == natnet::NAT_CONNECT);
-            let info = motive_info();
-            motive_cmd
-                .send_to(&info.to_datagram().unwrap(), client)
-                .unwrap();
-            let server = SyntheticServer::new(Version::V4_1, CLOCK_HZ);
-            for k in 0..30 {
-                let t = 2.0 + f64::from(k) * DT;
-                motive_cmd
-                    .send_to(&server.datagram(k, t, &bodies(t)).unwrap(), client)
-                    .unwrap();
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            // Count keep-alives for a while.
-            motive_cmd
-                .set_read_timeout(Some(Duration::from_millis(50)))
-                .unwrap();
-            let mut keepalives = 0;
-            let end = Instant::now() + Duration::from_millis(600);
-            while Instant::now() < end {
-                if let Ok((n, _)) = motive_cmd.recv_from(&mut buf)
-                    && n >= 2
-                    && u16::from_le_bytes([buf[0], buf[1]]) == natnet::NAT_KEEPALIVE
-                {
-                    keepalives += 1;
-                }
-            }
-            keepalives
-        })
+        .spawn(move || serve(motive_cmd))
         .unwrap();
+    (port, fake)
+}
+
+#[test]
+fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
+    let (port, fake) = fake_motive(move |motive_cmd| {
+        motive_cmd
+            .set_read_timeout(Some(Duration::from_secs(3)))
+            .unwrap();
+        let mut buf = [0u8; 2048];
+        let (n, client) = motive_cmd.recv_from(&mut buf).unwrap();
+        assert!(n >= 4 && u16::from_le_bytes([buf[0], buf[1]]) == natnet::NAT_CONNECT);
+        let info = motive_info();
+        motive_cmd
+            .send_to(&info.to_datagram().unwrap(), client)
+            .unwrap();
+        let server = SyntheticServer::new(Version::V4_1, CLOCK_HZ);
+        for k in 0..30 {
+            let t = 2.0 + f64::from(k) * DT;
+            motive_cmd
+                .send_to(&server.datagram(k, t, &bodies(t)).unwrap(), client)
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        // Count keep-alives for a while.
+        motive_cmd
+            .set_read_timeout(Some(Duration::from_millis(50)))
+            .unwrap();
+        let mut keepalives = 0;
+        let end = Instant::now() + Duration::from_millis(600);
+        while Instant::now() < end {
+            if let Ok((n, _)) = motive_cmd.recv_from(&mut buf)
+                && n >= 2
+                && u16::from_le_bytes([buf[0], buf[1]]) == natnet::NAT_KEEPALIVE
+            {
+                keepalives += 1;
+            }
+        }
+        keepalives
+    });
     let (rx, rx_thread) = spawn_receiver(&unicast_config(port));
     let events = drain(&rx, Duration::from_millis(400));
     let s = samples(&events);
@@ -336,42 +344,37 @@ fn unicast_handshake_with_a_fake_motive_then_frames_on_the_command_socket() {
 
 #[test]
 fn unicast_reconnects_after_motive_restarts() {
-    let motive_cmd = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let port = motive_cmd.local_addr().unwrap().port();
-    let fake = std::thread::Builder::new()
-        .name("fake-motive".into())
-        .spawn(move || {
-            let info = motive_info();
-            let server = SyntheticServer::new(Version::V4_1, CLOCK_HZ);
-            motive_cmd
-                .set_read_timeout(Some(Duration::from_secs(5)))
-                .unwrap();
-            let mut buf = [0u8; 2048];
-            let mut connects = 0;
-            let mut frame = 0;
-            // Two lives of Motive: each answers a NAT_CONNECT and streams 25 frames, then the
-            // first one "restarts" (forgets the client and goes quiet).
-            while connects < 2 {
-                let (n, client) = motive_cmd.recv_from(&mut buf).unwrap();
-                if n < 4 || u16::from_le_bytes([buf[0], buf[1]]) != natnet::NAT_CONNECT {
-                    continue; // keep-alives
-                }
-                connects += 1;
-                motive_cmd
-                    .send_to(&info.to_datagram().unwrap(), client)
-                    .unwrap();
-                for _ in 0..25 {
-                    let t = 3.0 + f64::from(frame) * DT;
-                    motive_cmd
-                        .send_to(&server.datagram(frame, t, &bodies(t)).unwrap(), client)
-                        .unwrap();
-                    frame += 1;
-                    std::thread::sleep(Duration::from_millis(2));
-                }
+    let (port, fake) = fake_motive(move |motive_cmd| {
+        let info = motive_info();
+        let server = SyntheticServer::new(Version::V4_1, CLOCK_HZ);
+        motive_cmd
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
+        let mut buf = [0u8; 2048];
+        let mut connects = 0;
+        let mut frame = 0;
+        // Two lives of Motive: each answers a NAT_CONNECT and streams 25 frames, then the
+        // first one "restarts" (forgets the client and goes quiet).
+        while connects < 2 {
+            let (n, client) = motive_cmd.recv_from(&mut buf).unwrap();
+            if n < 4 || u16::from_le_bytes([buf[0], buf[1]]) != natnet::NAT_CONNECT {
+                continue; // keep-alives
             }
-            connects
-        })
-        .unwrap();
+            connects += 1;
+            motive_cmd
+                .send_to(&info.to_datagram().unwrap(), client)
+                .unwrap();
+            for _ in 0..25 {
+                let t = 3.0 + f64::from(frame) * DT;
+                motive_cmd
+                    .send_to(&server.datagram(frame, t, &bodies(t)).unwrap(), client)
+                    .unwrap();
+                frame += 1;
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        connects
+    });
     let (rx, rx_thread) = spawn_receiver(&unicast_config(port));
     let mut events = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(5);
