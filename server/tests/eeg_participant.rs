@@ -37,8 +37,12 @@ struct Cli {
     args: ExperimentArgs,
 }
 
-/// The issue's options for `dir`; `(option, value)` pairs in `set` replace the defaults.
-fn args_with(dir: &std::path::Path, set: &[(&str, &str)], extra: &[&str]) -> ExperimentArgs {
+/// The issue's command line for `dir`; `(option, value)` pairs in `set` replace the defaults.
+fn command_line<'a>(
+    dir: &'a std::path::Path,
+    set: &[(&str, &'a str)],
+    extra: &[&'a str],
+) -> Vec<&'a str> {
     let mut opts = vec![
         ("--eeg-dir", dir.to_str().unwrap()),
         ("--eeg-derivation", "FC3-CP3,FCz-CPz,FC4-CP4"),
@@ -59,7 +63,14 @@ fn args_with(dir: &std::path::Path, set: &[(&str, &str)], extra: &[&str]) -> Exp
         v.push(val);
     }
     v.extend_from_slice(extra);
-    Cli::try_parse_from(v).unwrap().args
+    v
+}
+
+/// [`command_line`], parsed.
+fn args_with(dir: &std::path::Path, set: &[(&str, &str)], extra: &[&str]) -> ExperimentArgs {
+    Cli::try_parse_from(command_line(dir, set, extra))
+        .unwrap()
+        .args
 }
 
 fn args(dir: &std::path::Path, extra: &[&str]) -> ExperimentArgs {
@@ -76,30 +87,8 @@ fn out_dir(name: &str) -> PathBuf {
 fn the_issue_command_line_writes_decoding_and_control_figures_side_by_side() {
     let out = out_dir("cli");
     let dir = subject("SOFTBCI_EEG_GOOD", "S007");
-    let v = experiment_report(
-        &[
-            "experiment",
-            "setpoint",
-            "--participant",
-            "eeg",
-            "--eeg-dir",
-            dir.to_str().unwrap(),
-            "--eeg-derivation",
-            "FC3-CP3,FCz-CPz,FC4-CP4",
-            "--eeg-classes",
-            "T0=rest,T2=imagery",
-            "--eeg-train-runs",
-            "R04,R08",
-            "--eeg-play-runs",
-            "R12",
-            "--steps",
-            "2",
-            "--step-secs",
-            "30",
-            "--no-figures",
-        ],
-        &out,
-    );
+    let extra = ["--steps", "2", "--step-secs", "30", "--no-figures"];
+    let v = experiment_report(&command_line(&dir, &[], &extra), &out);
     let num = |p: &str| v.pointer(p).and_then(serde_json::Value::as_f64);
     let sr = num("/success_rate").unwrap();
     assert!((0.0..=1.0).contains(&sr), "{sr}");

@@ -58,20 +58,11 @@ async fn calibrate_train_accept_and_drive_then_replay_identically() {
 
     // Class priors: a name that does not exist is refused and names the field; `empirical` is
     // honoured and stored with the model; the default is balanced.
-    let (s, e) = post(
-        &rig,
-        "/api/train",
-        &format!(r#"{{"imagery":["{imagery}"],"prior":"uniform"}}"#),
-    )
-    .await;
+    let with_prior = |prior: &str| format!(r#"{{"imagery":["{imagery}"],"prior":"{prior}"}}"#);
+    let (s, e) = post(&rig, "/api/train", &with_prior("uniform")).await;
     assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
     assert!(e["error"].as_str().unwrap().contains("prior"), "{e}");
-    let (s, emp) = post(
-        &rig,
-        "/api/train",
-        &format!(r#"{{"imagery":["{imagery}"],"prior":"empirical"}}"#),
-    )
-    .await;
+    let (s, emp) = post(&rig, "/api/train", &with_prior("empirical")).await;
     assert_eq!(s, StatusCode::OK, "{emp}");
     assert_eq!(emp["report"]["config"]["prior"], "empirical");
 
