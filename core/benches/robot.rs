@@ -16,35 +16,21 @@ use softbci_core::rng::Rng;
 use softbci_core::sim::closed_loop::ClosedLoop;
 use softbci_core::sim::plant::{Integrator, Plant, PlantConfig, PlantState};
 
+// The reference tests' reader of the JSON vectors (the bench uses one part of it).
+#[path = "../tests/support/reference.rs"]
+#[allow(dead_code)]
+mod reference;
+
 fn inputs() -> Vec<ControlInput> {
     let path =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/reference/controller_evals.json");
-    let nums = |v: &serde_json::Value| -> Vec<f64> {
-        v.as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect()
-    };
-    let v3 = |v: &serde_json::Value| Vec3::from_column_slice(&nums(v));
-    let v2 = |v: &serde_json::Value| Vec2::from_column_slice(&nums(v));
     if let Ok(text) = std::fs::read_to_string(&path) {
         let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
         return doc["samples"]
             .as_array()
             .unwrap()
             .iter()
-            .map(|s| {
-                let i = &s["inputs"];
-                ControlInput {
-                    q: v3(&i["q"]),
-                    q_dot: v3(&i["qdot"]),
-                    x_ee: v3(&i["x_ee"]),
-                    x_ee_dot: v3(&i["xdot_ee"]),
-                    phi_rad: v2(&i["phi_current"]),
-                    p_des_m: v2(&i["x_at"]),
-                }
-            })
+            .map(|s| reference::control_input(&s["inputs"]))
             .collect();
     }
     let m = HsaModel::new(HsaParams::default(), ModelNumerics::REFERENCE_PLANT).unwrap();

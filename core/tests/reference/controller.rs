@@ -3,7 +3,7 @@
 
 use serde_json::Value;
 use softbci_core::control::{
-    ControlInput, ControllerConfig, ImpedanceController, ImpedanceGains, LawVariant, LmSettings, lm,
+    ControllerConfig, ImpedanceController, ImpedanceGains, LawVariant, LmSettings, lm,
 };
 use softbci_core::model::{HsaModel, HsaParams, Mat3, Numerics, Vec2, Vec3};
 
@@ -56,14 +56,7 @@ pub fn check_controller_evals(ck: &mut Checker, file: &str, doc: &Value) {
         let eps = inp.get("eps").map_or(0.1, num);
         let gains = ImpedanceGains::new(mat2(&inp["Kp"]), mat2(&inp["Kd"])).unwrap();
         let ctl = controller(gains, eps, ControllerConfig::REFERENCE);
-        let input = ControlInput {
-            q: vec3(&inp["q"]),
-            q_dot: vec3(&inp["qdot"]),
-            x_ee: vec3(&inp["x_ee"]),
-            x_ee_dot: vec3(&inp["xdot_ee"]),
-            phi_rad: vec2(&inp["phi_current"]),
-            p_des_m: vec2(&inp["x_at"]),
-        };
+        let input = control_input(inp);
         let (q, qd) = (input.q, input.q_dot);
         let out = ctl.step(&input).unwrap();
         let m = ctl.model();

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
+use softbci_core::control::ControlInput;
 use softbci_core::model::{
     HsaModel, HsaParams, Mat2, Mat3, ModelNumerics, Numerics, Pose, Vec2, Vec3,
 };
@@ -121,6 +122,18 @@ pub fn vec3(v: &Value) -> Vec3 {
     let n = nums(v);
     assert_eq!(n.len(), 3, "expected 3 numbers, got {v}");
     Vec3::new(n[0], n[1], n[2])
+}
+
+/// The `inputs` of a `controller_evals.json` sample.
+pub fn control_input(i: &Value) -> ControlInput {
+    ControlInput {
+        q: vec3(&i["q"]),
+        q_dot: vec3(&i["qdot"]),
+        x_ee: vec3(&i["x_ee"]),
+        x_ee_dot: vec3(&i["xdot_ee"]),
+        phi_rad: vec2(&i["phi_current"]),
+        p_des_m: vec2(&i["x_at"]),
+    }
 }
 
 pub fn mat2(v: &Value) -> Mat2 {
