@@ -64,6 +64,18 @@ async fn live(b: &Browser) -> ([f64; 2], [f64; 2]) {
     (p(&v[0]), p(&v[1]))
 }
 
+/// The signal-level participant at ×50 with nothing started and no demo decoder.
+const SPED_UP_SIGNAL: &str = "[server]\nclock_speed = 50.0\n[sources]\nparticipant = \"signal\"\n\
+[session]\nautostart = \"none\"\ndemo_decoder = false\n";
+
+/// A 1400 × 1000 browser on `rig`'s dashboard, logged in as the operator.
+async fn dashboard(rig: &Console) -> Browser {
+    let b = Browser::start(1400, 1000).await;
+    b.goto(&format!("http://{}/dashboard", rig.addr)).await;
+    b.dashboard_login().await;
+    b
+}
+
 /// Waits (5 s at most) until the published state's mode is `kind` (it is published at the
 /// snapshot rate, after the reply that changed it).
 async fn mode_becomes(rig: &Console, kind: &str) {

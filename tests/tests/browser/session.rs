@@ -6,7 +6,7 @@ use serde_json::{Value, json};
 use softbci_e2e::Console;
 use softbci_e2e::browser::{Browser, rest};
 
-use super::{WAIT, clicked, f, live};
+use super::{SPED_UP_SIGNAL, WAIT, clicked, dashboard, f, live};
 
 /// The number in a "81.3 %"-style cell, as a fraction.
 fn percent(text: &str) -> f64 {
@@ -77,14 +77,8 @@ async fn calibrate(b: &Browser, trials_per_class: usize, seed: u64) -> String {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_experimenter_calibrates_trains_accepts_and_drives_from_the_dashboard() {
     // The signal-level participant at ×50: 6 + 6 trials (≈ 2 min of protocol) take ≈ 3 s.
-    let rig = Console::start(
-        "[server]\nclock_speed = 50.0\n[sources]\nparticipant = \"signal\"\n\
-         [session]\nautostart = \"none\"\ndemo_decoder = false\n",
-    )
-    .await;
-    let b = Browser::start(1400, 1000).await;
-    b.goto(&format!("http://{}/dashboard", rig.addr)).await;
-    b.dashboard_login().await;
+    let rig = Console::start(SPED_UP_SIGNAL).await;
+    let b = dashboard(&rig).await;
     b.wait_for(
         "the live stream, no decoder yet",
         WAIT,

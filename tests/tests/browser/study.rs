@@ -6,7 +6,7 @@ use serde_json::{Value, json};
 use softbci_e2e::Console;
 use softbci_e2e::browser::{Browser, rest};
 
-use super::{WAIT, clicked};
+use super::{SPED_UP_SIGNAL, WAIT, clicked, dashboard};
 
 /// `POST /api/study/next` asking for the accept step.
 async fn ask_for_accept(rig: &Console) -> (u16, Value) {
@@ -53,14 +53,8 @@ async fn step_becomes(b: &Browser, id: &str, status: &str, limit: Duration) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_experimenter_runs_the_papers_seven_step_study_from_the_dashboard() {
     let started = std::time::Instant::now();
-    let rig = Console::start(&format!(
-        "[server]\nclock_speed = 50.0\n[sources]\nparticipant = \"signal\"\n\
-         [session]\nautostart = \"none\"\ndemo_decoder = false\n{SHORT_PAPER_STUDY}"
-    ))
-    .await;
-    let b = Browser::start(1400, 1000).await;
-    b.goto(&format!("http://{}/dashboard", rig.addr)).await;
-    b.dashboard_login().await;
+    let rig = Console::start(&format!("{SPED_UP_SIGNAL}{SHORT_PAPER_STUDY}")).await;
+    let b = dashboard(&rig).await;
     b.wait_for(
         "the live stream and the empty study panel",
         WAIT,
