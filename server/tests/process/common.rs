@@ -11,6 +11,11 @@ use std::time::{Duration, Instant};
 /// The operator token the tests pass through `SOFTBCI_TOKEN`.
 pub const TOKEN: &str = "process-test-token-5f1c9a7e3b";
 
+/// The Python the tests run (`SOFTBCI_PYTHON`, default `python3`).
+pub fn python() -> String {
+    std::env::var("SOFTBCI_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
 /// A fresh empty folder under the system temp folder.
 pub fn temp_dir(name: &str) -> PathBuf {
     static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

@@ -41,10 +41,6 @@ port.closePort()
 print(json.dumps(out))
 "#;
 
-fn python() -> String {
-    std::env::var("SOFTBCI_PYTHON").unwrap_or_else(|_| "python3".into())
-}
-
 /// Starts `softbci emulate <args>` and waits for its `# ready` line; returns it with the lines
 /// it printed before.
 fn emulator(args: &[&str]) -> (common::Server, Vec<String>) {
@@ -90,7 +86,7 @@ fn emulate_dynamixel_answers_the_official_sdk_bulk_read_and_bulk_write_on_its_pt
         .trim_matches('"')
         .to_owned();
     assert!(pty.starts_with("/dev/pts/"), "a pty path: {pty}");
-    let out = Command::new(python())
+    let out = Command::new(common::python())
         .args(["-c", SDK_SCRIPT, &pty])
         .output()
         .expect("run python3 (needs dynamixel-sdk: scripts/requirements-test.txt)");

@@ -252,8 +252,7 @@ fn export_bids_writes_a_dataset_that_passes_offline_rules_and_mne_bids_reads_bac
             ("2".to_owned(), "jaw".to_owned())
         ]
     );
-    let py = std::env::var("SOFTBCI_PYTHON").unwrap_or_else(|_| "python3".into());
-    let r = Command::new(&py)
+    let r = Command::new(common::python())
         .args([
             "-c",
             MNE_BIDS,

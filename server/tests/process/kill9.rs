@@ -56,10 +56,6 @@ fn write_replay(path: &Path) {
     w.finish().unwrap();
 }
 
-fn python() -> String {
-    std::env::var("SOFTBCI_PYTHON").unwrap_or_else(|_| "python3".into())
-}
-
 const MNE_SCRIPT: &str = r#"
 import json, sys
 import mne
@@ -75,7 +71,7 @@ print(json.dumps({
 "#;
 
 fn mne_read(path: &Path) -> serde_json::Value {
-    let py = python();
+    let py = common::python();
     let out = std::process::Command::new(&py)
         .arg("-c")
         .arg(MNE_SCRIPT)
