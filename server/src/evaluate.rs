@@ -18,9 +18,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use serde::Serialize;
 use softbci_core::decode::{
-    AcrossRunsReport, CueLabel, DecoderConfig, OnlineReport, PipelineKind, PipelineReport,
-    TrainingReport,
+    AcrossRunsReport, CueLabel, DecoderConfig, OnlineReport, PipelineChoice, PipelineKind,
+    PipelineReport, TrainingReport,
 };
+use softbci_core::experiment::graz::GrazKind;
 
 pub use self::args::{EvaluateArgs, config_from_args};
 pub use self::subject::{evaluate, subject_mains};
@@ -38,7 +39,7 @@ pub struct SubjectResult {
     /// Files used.
     pub files: Vec<PathBuf>,
     /// `imagery` or `jaw`.
-    pub classifier: String,
+    pub classifier: GrazKind,
     /// Trials of the negative class.
     pub n_negative: usize,
     /// Trials of the positive class.
@@ -60,7 +61,7 @@ pub struct SubjectResult {
     /// ICA components removed.
     pub ica_removed: Vec<usize>,
     /// The pipeline the headline figure is for (`auto`: the nested CV of the choice).
-    pub pipeline: String,
+    pub pipeline: PipelineChoice,
     /// The pipeline the automatic choice picks on all of this subject's trials.
     pub chosen_pipeline: PipelineKind,
     /// Every pipeline's honest CV (ICA decision inside the folds), side by side.
@@ -107,7 +108,7 @@ pub struct EvaluationOutput {
     /// Mean trial-wise accuracy over `subjects`.
     pub mean_accuracy: f64,
     /// The pipeline of the headline figures.
-    pub pipeline: String,
+    pub pipeline: PipelineChoice,
     /// Mean balanced accuracy per pipeline (and `auto`), over `subjects`.
     pub mean_balanced_accuracy_by_pipeline: Vec<(String, f64)>,
 }
@@ -254,7 +255,7 @@ mod tests {
             .find(|p| p.pipeline == PipelineKind::Paper)
             .unwrap()
             .cv;
-        assert_eq!(out.pipeline, "paper");
+        assert_eq!(out.pipeline.name(), "paper");
         assert!((s.balanced_accuracy - paper.balanced_accuracy).abs() < 1e-15);
         assert!(s.balanced_accuracy > s.chance_balanced_upper_95 && !s.at_chance);
         // Across runs: R04+R08 → R12, labels every 56 ms, shares in [0, 1].

@@ -16,6 +16,22 @@ pub enum GrazKind {
     Jaw,
 }
 
+impl GrazKind {
+    /// `imagery` or `jaw`: the run's and its classifier's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Imagery => "imagery",
+            Self::Jaw => "jaw",
+        }
+    }
+}
+
+impl std::fmt::Display for GrazKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
 /// The class a trial cues.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]

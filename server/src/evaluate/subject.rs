@@ -8,6 +8,7 @@ use softbci_core::decode::{
     pseudo_online, train,
 };
 use softbci_core::dsp::{Derivation, MainsEstimate, detect_mains};
+use softbci_core::experiment::graz::GrazKind;
 use softbci_hardware::edf::read_edf;
 
 use super::args::{EvaluateArgs, Notch, config_from_args, notch_arg};
@@ -62,12 +63,15 @@ fn subject_rows(
         .as_ref()
         .map(|i| i.removed.clone())
         .unwrap_or_default();
-    let rows: Vec<(&str, &ClassifierReport)> = [("imagery", &report.imagery), ("jaw", &report.jaw)]
-        .into_iter()
-        .filter_map(|(n, r)| r.as_ref().map(|r| (n, r)))
-        .collect();
+    let rows: Vec<(GrazKind, &ClassifierReport)> = [
+        (GrazKind::Imagery, &report.imagery),
+        (GrazKind::Jaw, &report.jaw),
+    ]
+    .into_iter()
+    .filter_map(|(n, r)| r.as_ref().map(|r| (n, r)))
+    .collect();
     let made: Vec<(
-        String,
+        GrazKind,
         usize,
         usize,
         softbci_core::decode::BinaryMetrics,
@@ -87,7 +91,7 @@ fn subject_rows(
                     .map(|p| p.cv.clone()),
             };
             (
-                n.to_string(),
+                *n,
                 r.n_negative_trials,
                 r.n_positive_trials,
                 headline.unwrap_or_else(|| r.trialwise_cv.trial_metrics.clone()),
@@ -114,7 +118,7 @@ fn subject_rows(
                 chance_accuracy_upper_95: m.chance.accuracy_upper_95,
                 openvibe_cv_accuracy: ov,
                 ica_removed: removed.clone(),
-                pipeline: requested.name().to_string(),
+                pipeline: requested,
                 chosen_pipeline: sel.chosen,
                 auto_balanced_accuracy: auto,
                 pipelines: sel.pipelines,
@@ -184,7 +188,10 @@ pub fn evaluate(
                 trials,
                 online,
             };
-            for r in rows.iter_mut().filter(|r| r.classifier == "imagery") {
+            for r in rows
+                .iter_mut()
+                .filter(|r| r.classifier == GrazKind::Imagery)
+            {
                 r.across_runs = Some(ar.clone());
             }
         }
@@ -216,7 +223,7 @@ pub fn evaluate(
         config: base,
         classes,
         subjects,
-        pipeline: requested.name().to_string(),
+        pipeline: requested,
         mean_balanced_accuracy_by_pipeline: by_pipeline,
     })
 }

@@ -97,7 +97,7 @@ pub fn table(out: &EvaluationOutput) -> String {
     );
     s += &format!(
         "headline (acc, bal.acc): --pipeline {}, class priors {}\n",
-        out.pipeline,
+        out.pipeline.name(),
         out.config.prior.name()
     );
     let ar: Vec<(&SubjectResult, &AcrossRuns)> = out

@@ -410,7 +410,11 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
             pm(a.rest_reuse_factor, 1.0, 2)
         );
     }
-    section_table(&mut t, "Result (mean ± sd over seeds)", &["", "ours", "paper"]);
+    section_table(
+        &mut t,
+        "Result (mean ± sd over seeds)",
+        &["", "ours", "paper"],
+    );
     if a.success_rate.is_some() {
         let _ = writeln!(
             t,
