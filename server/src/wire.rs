@@ -14,8 +14,11 @@
 use serde::{Deserialize, Serialize};
 use softbci_core::bmi::{Axis, NoMotion, PlannerConfig};
 use softbci_core::control::ImpedanceGains;
+use softbci_core::control::LmStop;
 use softbci_core::decode::{ClassPrior, PipelineChoice};
-use softbci_core::engine::{self, HoldKind, LatencySummary, Marker, MarkerKind, Mode, Snapshot};
+use softbci_core::engine::{
+    self, FaultSource, HoldKind, LatencySummary, Marker, MarkerKind, Mode, Snapshot,
+};
 use softbci_core::experiment::graz::{CueClass, GrazEvent};
 use softbci_core::model::{HsaModel, RobotShape};
 use softbci_core::quality::{ChannelQuality, QualityStatus};

@@ -61,7 +61,7 @@
 /**
  * Robot-side mode, tagged by `kind`.
  * @typedef {{kind: "waiting_for_robot"} | {kind: "running"} | {kind: "pose_lost", safe: boolean} |
- *           {kind: "e_stopped"} | {kind: "faulted", source: string, message: string}} ModeMsg
+ *           {kind: "e_stopped"} | {kind: "faulted", source: "servos"|"mocap"|"eeg"|"labels", message: string}} ModeMsg
  */
 
 /**
@@ -134,7 +134,7 @@
  * @property {[number, number]} e_m Attractor − end effector.
  * @property {number} lm_iterations
  * @property {number} lm_residual
- * @property {string} lm_stop
+ * @property {"gradient_tolerance"|"max_iterations"|"stationary"} lm_stop
  */
 
 /**

@@ -103,7 +103,7 @@ impl From<&Marker> for MarkerMsg {
             MarkerKind::Resumed => (MarkerName::Resumed, json!({})),
             MarkerKind::Fault { source, message } => (
                 MarkerName::Fault,
-                json!({ "source": format!("{source:?}").to_lowercase(), "message": message }),
+                json!({ "source": source, "message": message }),
             ),
             MarkerKind::GainsChanged => (MarkerName::GainsChanged, json!({})),
             MarkerKind::PlannerChanged => (MarkerName::PlannerChanged, json!({})),
@@ -153,7 +153,7 @@ pub fn annotation_text(kind: &MarkerKind) -> String {
         MarkerKind::EStop => "estop".into(),
         MarkerKind::Resumed => "resume".into(),
         MarkerKind::Fault { source, .. } => {
-            format!("fault/{}", format!("{source:?}").to_lowercase())
+            format!("fault/{}", source.name())
         }
         MarkerKind::GainsChanged => "impedance".into(),
         MarkerKind::PlannerChanged => "planner".into(),

@@ -1,7 +1,9 @@
 //! Closed sets of names in requests: each an enum whose serde name is its one spelling. The
 //! OpenAPI `enum` lists, the parsing and the refusal messages are all made from [`Closed::ALL`].
 
+use softbci_core::control::LmStop;
 use softbci_core::decode::LdaKind;
+use softbci_core::engine::FaultSource;
 
 use super::*;
 
@@ -230,6 +232,20 @@ impl Closed for PipelineChoice {
     const ALL: &'static [Self] = &[Self::Paper, Self::Riemann, Self::Auto, Self::Shrinkage];
 }
 
+impl Closed for FaultSource {
+    const WHAT: &'static str = "fault source";
+    const ALL: &'static [Self] = &[Self::Servos, Self::Mocap, Self::Eeg, Self::Labels];
+}
+
+impl Closed for LmStop {
+    const WHAT: &'static str = "LM stop";
+    const ALL: &'static [Self] = &[
+        Self::GradientTolerance,
+        Self::MaxIterations,
+        Self::Stationary,
+    ];
+}
+
 #[cfg(test)]
 mod tests {
     use softbci_core::bmi::NoMotion;
@@ -251,6 +267,11 @@ mod tests {
         assert_eq!(
             PipelineChoice::names(),
             ["paper", "riemann", "auto", "shrinkage"]
+        );
+        assert_eq!(FaultSource::names(), ["servos", "mocap", "eeg", "labels"]);
+        assert_eq!(
+            LmStop::names(),
+            ["gradient_tolerance", "max_iterations", "stationary"]
         );
         assert_eq!(names(&HoldKind::ALL), ["no_eeg", "no_labels", "no_pose"]);
         for k in HoldKind::ALL {

@@ -1,7 +1,9 @@
 //! Schemas serde's types cannot say themselves: the OpenAPI document must refuse exactly what
 //! the server refuses.
 
+use softbci_core::control::LmStop;
 use softbci_core::decode::{ClassPrior, PipelineChoice};
+use softbci_core::engine::FaultSource;
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
 
 use super::names::{Closed, Lda, Mains, SessionKind, Setpoints};
@@ -52,6 +54,14 @@ pub(super) fn string_enum<T: Closed>(nullable: bool, description: &str) -> utoip
         .enum_values(Some(values))
         .description(Some(description))
         .build()
+}
+
+pub(super) fn fault_source_schema() -> utoipa::openapi::Object {
+    string_enum::<FaultSource>(false, "The device that reported the fault.")
+}
+
+pub(super) fn lm_stop_schema() -> utoipa::openapi::Object {
+    string_enum::<LmStop>(false, "Why the LM stopped.")
 }
 
 pub(super) fn session_kind_schema() -> utoipa::openapi::Object {

@@ -20,7 +20,8 @@ pub enum ModeMsg {
     /// A device fault made the robot safe.
     Faulted {
         /// Device.
-        source: String,
+        #[schema(schema_with = fault_source_schema)]
+        source: FaultSource,
         /// What it said.
         message: String,
     },
@@ -34,7 +35,7 @@ impl From<&Mode> for ModeMsg {
             Mode::PoseLost { safe } => Self::PoseLost { safe: *safe },
             Mode::EStopped => Self::EStopped,
             Mode::Faulted { source, message } => Self::Faulted {
-                source: format!("{source:?}").to_lowercase(),
+                source: *source,
                 message: message.clone(),
             },
         }
@@ -242,7 +243,8 @@ pub struct ControlMsg {
     /// ‖α − τ‖ at the solution.
     pub lm_residual: f64,
     /// LM stop reason.
-    pub lm_stop: String,
+    #[schema(schema_with = lm_stop_schema)]
+    pub lm_stop: LmStop,
 }
 
 /// Real-time scheduling of the control loop thread (`[server] realtime`).
@@ -485,7 +487,7 @@ impl StateFrame {
                 e_m: c.e_m,
                 lm_iterations: c.lm_iterations,
                 lm_residual: c.lm_residual,
-                lm_stop: format!("{:?}", c.lm_stop),
+                lm_stop: c.lm_stop,
             }),
             impedance: ImpedanceMsg::from(&s.gains),
             planner: PlannerMsg::from(&s.planner),
