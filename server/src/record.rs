@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use softbci_core::dsp::Frame;
 
 use crate::journal::Entry;
+use crate::wire::SessionKind;
 use softbci_hardware::edf::{EdfDateTime, EdfWriter, SignalSpec, WriterConfig};
 
 mod recorder;
@@ -148,6 +149,20 @@ impl UtcTime {
     }
 }
 
+/// Where a session's recording stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionStatus {
+    /// Being written.
+    Recording,
+    /// Closed by the server at the session's end.
+    Complete,
+    /// Cut short: the server stopped (or crashed) without closing it.
+    Incomplete,
+    /// Never written: the session ran with recording off (only in the API's answers).
+    NotRecorded,
+}
+
 /// The manifest of a session.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -158,9 +173,10 @@ pub struct Manifest {
     /// Folder name (the session id).
     pub folder: String,
     /// Session kind.
-    pub kind: String,
-    /// `recording`, `complete` or `incomplete`.
-    pub status: String,
+    #[serde(deserialize_with = "crate::wire::names::one")]
+    pub kind: SessionKind,
+    /// Recording, complete or incomplete.
+    pub status: SessionStatus,
     /// Wall-clock start.
     pub started_utc: String,
     /// Wall-clock end, once closed.
@@ -296,8 +312,8 @@ pub fn list_sessions(root: &Path, active: Option<&str>) -> Vec<Manifest> {
         .filter(|e| e.path().is_dir())
         .filter_map(|e| Manifest::read(&e.path()).ok())
         .map(|mut m| {
-            if m.status == "recording" && Some(m.folder.as_str()) != active {
-                m.status = "incomplete".into();
+            if m.status == SessionStatus::Recording && Some(m.folder.as_str()) != active {
+                m.status = SessionStatus::Incomplete;
             }
             m
         })
@@ -313,9 +329,9 @@ pub fn mark_stale_sessions(root: &Path) -> usize {
         for e in dir.filter_map(Result::ok) {
             let path = e.path();
             if let Ok(mut m) = Manifest::read(&path)
-                && m.status == "recording"
+                && m.status == SessionStatus::Recording
             {
-                m.status = "incomplete".into();
+                m.status = SessionStatus::Incomplete;
                 if m.write(&path).is_ok() {
                     n += 1;
                 }

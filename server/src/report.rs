@@ -39,7 +39,8 @@ use crate::experiment::figures::{
 };
 use crate::journal::{self, Entry, Journal};
 use crate::metrics::{self, RunMetrics};
-use crate::record::Manifest;
+use crate::record::{Manifest, SessionStatus};
+use crate::wire::SessionKind;
 
 mod html;
 mod plots;
@@ -63,14 +64,6 @@ pub struct ReportArgs {
     pub overwrite: bool,
 }
 
-/// Session kinds whose report is a control report.
-const CONTROL_KINDS: [&str; 4] = [
-    "free_control",
-    "setpoint_regulation",
-    "privileged_baseline",
-    "adl_task",
-];
-
 /// Step length when the manifest does not say, s (the live default).
 const DEFAULT_STEP_SECS: f64 = 60.0;
 
@@ -82,9 +75,9 @@ pub struct SessionReport {
     /// Folder name.
     pub folder: String,
     /// Session kind.
-    pub kind: String,
+    pub kind: SessionKind,
     /// `complete`, `recording` or `incomplete`.
-    pub status: String,
+    pub status: SessionStatus,
     /// Whether the session ran to its end and its files were closed.
     pub complete: bool,
     /// What is missing or odd (still recording, crash-cut journal, …).
@@ -222,20 +215,20 @@ pub fn build(dir: &Path, active: Option<&str>) -> Result<Built, ReportError> {
         ))
     })?;
     let mut notes = Vec::new();
-    let mut status = manifest.status.clone();
-    match status.as_str() {
-        "complete" => {}
-        "recording" if active == Some(manifest.folder.as_str()) => notes
+    let mut status = manifest.status;
+    match status {
+        SessionStatus::Complete => {}
+        SessionStatus::Recording if active == Some(manifest.folder.as_str()) => notes
             .push("still recording: this report shows the session so far (reload for more)".into()),
         // A server that writes another folder (or none) is not writing this one: a crash.
-        "recording" => {
+        SessionStatus::Recording => {
             notes.push(
                 "the manifest still says recording: the session is being recorded, or the \
                  server stopped without closing it (a crash); this report shows what was written"
                     .into(),
             );
             if active.is_some() {
-                status = "incomplete".into();
+                status = SessionStatus::Incomplete;
             }
         }
         _ => notes.push(
@@ -271,11 +264,11 @@ pub fn build(dir: &Path, active: Option<&str>) -> Result<Built, ReportError> {
         ),
         Some(true) => {}
     }
-    let complete = status == "complete" && notes.is_empty();
+    let complete = status == SessionStatus::Complete && notes.is_empty();
     let mut report = SessionReport {
         schema: "softbci.session-report.v2",
         folder: manifest.folder.clone(),
-        kind: manifest.kind.clone(),
+        kind: manifest.kind,
         status,
         complete,
         notes,
@@ -289,9 +282,9 @@ pub fn build(dir: &Path, active: Option<&str>) -> Result<Built, ReportError> {
         calibration: None,
     };
     let mut series = Series::default();
-    if CONTROL_KINDS.contains(&manifest.kind.as_str()) {
+    if manifest.kind.is_control() {
         let (section, s) = control(&manifest, &journal);
-        if manifest.kind == "adl_task" && section.metrics.adl.is_none() {
+        if manifest.kind == SessionKind::AdlTask && section.metrics.adl.is_none() {
             report.notes.push(
                 "no adl_report entry (written when the session closes): the ADL task metrics \
                  are missing; the figures show the button force and spraying as sampled"
@@ -301,7 +294,7 @@ pub fn build(dir: &Path, active: Option<&str>) -> Result<Built, ReportError> {
         }
         report.control = Some(section);
         series = s;
-    } else if manifest.kind.ends_with("_calibration") {
+    } else {
         report.calibration = Some(calibration(dir, &manifest));
     }
     Ok(Built { report, series })

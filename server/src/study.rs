@@ -15,7 +15,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::record::{Manifest, UtcTime};
+use crate::record::{Manifest, SessionStatus, UtcTime};
 use crate::wire::{
     Closed, SessionKind, StepStatus, StudyMsg, StudyStepKind, StudyStepMsg, StudyStepSpec,
 };
@@ -214,8 +214,8 @@ pub fn reconcile(s: &mut StudyMsg, recordings: &Path, active: Option<&str>) -> b
         }
         match Manifest::read(&recordings.join(&folder)) {
             // Still being closed (or just opened, before the state names it): still running.
-            Ok(m) if m.status == "recording" => {}
-            Ok(m) if m.status == "complete" => {
+            Ok(m) if m.status == SessionStatus::Recording => {}
+            Ok(m) if m.status == SessionStatus::Complete => {
                 st.status = StepStatus::Done;
                 st.finished_utc = Some(m.ended_utc.unwrap_or_else(|| UtcTime::now().rfc3339()));
                 st.note = None;

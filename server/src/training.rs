@@ -15,7 +15,7 @@ use softbci_core::experiment::graz::CueClass;
 use softbci_hardware::edf;
 
 use crate::record::{DERIVATIONS, Manifest};
-use crate::wire::{Mains, TrainRequest};
+use crate::wire::{Mains, SessionKind, TrainRequest};
 
 /// The paper's acceptance threshold for the imagery classifier (OpenViBE-compatible CV).
 pub const PAPER_IMAGERY_THRESHOLD: f64 = 0.75;
@@ -155,8 +155,8 @@ pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> 
     }
     let mut recordings = Vec::new();
     for (folders, kind) in [
-        (&req.imagery, "imagery_calibration"),
-        (&req.jaw, "jaw_calibration"),
+        (&req.imagery, SessionKind::ImageryCalibration),
+        (&req.jaw, SessionKind::JawCalibration),
     ] {
         for f in folders {
             let rec = read_session(root, f)?;

@@ -25,7 +25,7 @@ use softbci_core::quality::{ChannelQuality, QualityStatus};
 use utoipa::ToSchema;
 
 mod marker;
-mod names;
+pub(crate) mod names;
 mod presets;
 mod requests;
 mod scene;
@@ -34,7 +34,9 @@ mod state;
 mod study;
 
 pub use marker::*;
-pub use names::{Closed, Lda, Mains, SessionKind, Setpoints, StudyStepKind, name_of};
+pub use names::{
+    Closed, Lda, Mains, SessionKind, SessionStatus, Setpoints, StudyStepKind, name_of,
+};
 pub use presets::*;
 pub use requests::*;
 pub use scene::*;

@@ -135,7 +135,7 @@ async fn servo_fault(
     let ModeMsg::Faulted { source, message } = &f.mode else {
         unreachable!()
     };
-    assert_eq!(source, "servos");
+    assert_eq!(*source, softbci_core::engine::FaultSource::Servos);
     for word in expect_in_message {
         assert!(message.contains(word), "{name}: {message:?} lacks {word:?}");
     }

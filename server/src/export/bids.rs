@@ -21,7 +21,7 @@ use serde_json::json;
 use softbci_hardware::edf::header::parse_header;
 use softbci_hardware::edf::{EdfFile, ReadOptions, parse_edf};
 
-use crate::record::Manifest;
+use crate::record::{Manifest, SessionStatus};
 
 /// The BIDS version the dataset follows.
 pub const BIDS_VERSION: &str = "1.10.0";
@@ -262,7 +262,7 @@ fn load(folder: &Path) -> Result<Loaded, BidsError> {
         message,
     };
     let manifest = Manifest::read(folder).map_err(|e| err(e.to_string()))?;
-    if manifest.status == "recording" {
+    if manifest.status == SessionStatus::Recording {
         return Err(err(
             "still recording (manifest status `recording`): stop the session first; if no \
              console is running, start one once and it marks the session incomplete"
@@ -359,7 +359,10 @@ fn write_dataset(
         let ses = format!("ses-{}", i + 1);
         let dir = PathBuf::from(&sub).join(&ses).join("eeg");
         std::fs::create_dir_all(root.join(&dir)).map_err(io(&root.join(&dir)))?;
-        let stem = format!("{sub}_{ses}_task-{}", task_label(&s.manifest.kind));
+        let stem = format!(
+            "{sub}_{ses}_task-{}",
+            task_label(&s.manifest.kind.to_string())
+        );
         let edf = dir.join(format!("{stem}_eeg.edf"));
         std::fs::write(root.join(&edf), &s.edf_bytes).map_err(io(&root.join(&edf)))?;
         write_json(

@@ -295,8 +295,8 @@ pub(super) async fn resume(
 pub(super) fn session_info(m: &crate::record::Manifest) -> wire::SessionInfo {
     wire::SessionInfo {
         folder: m.folder.clone(),
-        kind: m.kind.clone(),
-        status: m.status.clone(),
+        kind: m.kind,
+        status: m.status,
         started_utc: m.started_utc.clone(),
         duration_secs: m.duration_secs,
         eeg_samples: m.eeg.samples,

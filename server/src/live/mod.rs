@@ -44,8 +44,7 @@ use tokio_util::sync::CancellationToken;
 use crate::journal::Entry;
 use crate::record::{self, Manifest, RecMsg, Recorder, SessionSpec};
 use crate::wire::{
-    self, Closed, LoopMsg, ServerMsg, SessionKind, SessionMsg, Setpoints, StartSessionRequest,
-    StateFrame,
+    self, LoopMsg, ServerMsg, SessionKind, SessionMsg, Setpoints, StartSessionRequest, StateFrame,
 };
 
 /// Why a session request was refused.

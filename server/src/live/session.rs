@@ -123,7 +123,7 @@ impl ControlLoop {
             .decoder_model()
             .and_then(|m| serde_json::to_string_pretty(m).ok());
         let spec = SessionSpec {
-            kind: req.kind.name(),
+            kind: req.kind,
             note: req.note.clone(),
             settings: serde_json::json!({
                 "request": req,
@@ -162,7 +162,7 @@ impl ControlLoop {
         let manifest = recorder
             .as_ref()
             .and_then(|r| Manifest::read(r.folder()).ok())
-            .unwrap_or_else(|| placeholder_manifest(&folder, &req.kind.name()));
+            .unwrap_or_else(|| placeholder_manifest(&folder, req.kind));
         // The button exists only in the simulated world; on the rig it is the real object.
         let button = (protocol_name == "adl_task" && self.world.is_some())
             .then(|| ButtonTask::new(ButtonConfig::default(), t).map(LiveButton))
@@ -247,13 +247,13 @@ impl ControlLoop {
     }
 }
 
-pub(super) fn placeholder_manifest(folder: &str, kind: &str) -> Manifest {
+pub(super) fn placeholder_manifest(folder: &str, kind: SessionKind) -> Manifest {
     Manifest {
         format: "softbci-session".into(),
         version: 1,
         folder: folder.into(),
-        kind: kind.into(),
-        status: "not_recorded".into(),
+        kind,
+        status: crate::wire::SessionStatus::NotRecorded,
         started_utc: record::UtcTime::now().rfc3339(),
         ended_utc: None,
         t0_engine_secs: 0.0,

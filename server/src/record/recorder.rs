@@ -31,7 +31,6 @@ pub enum RecMsg {
 pub struct Recorder {
     tx: SyncSender<RecMsg>,
     folder: PathBuf,
-    kind: String,
     started_secs: f64,
     dropped: u64,
     eeg_samples: u64,
@@ -41,8 +40,8 @@ pub struct Recorder {
 /// How a recording starts.
 #[derive(Debug, Clone)]
 pub struct SessionSpec {
-    /// Kind (protocol name).
-    pub kind: String,
+    /// Kind.
+    pub kind: SessionKind,
     /// Operator note.
     pub note: Option<String>,
     /// Settings to store in the manifest.
@@ -64,7 +63,7 @@ impl Recorder {
     /// [`RecordError`] if the folder or files cannot be created.
     pub fn start(root: &Path, spec: SessionSpec, t0_engine_secs: f64) -> Result<Self, RecordError> {
         let now = UtcTime::now();
-        let folder = new_session_folder(root, &spec.kind, &now)?;
+        let folder = new_session_folder(root, &spec.kind.to_string(), &now)?;
         let samples_per_record = spec.eeg_rate_hz.round() as usize;
         let edf_path = folder.join("eeg.edf");
         let edf = EdfWriter::create(
@@ -118,8 +117,8 @@ impl Recorder {
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default(),
-            kind: spec.kind.clone(),
-            status: "recording".into(),
+            kind: spec.kind,
+            status: SessionStatus::Recording,
             started_utc: now.rfc3339(),
             ended_utc: None,
             t0_engine_secs,
@@ -164,7 +163,6 @@ impl Recorder {
         Ok(Self {
             tx,
             folder,
-            kind: spec.kind,
             started_secs: t0_engine_secs,
             dropped: 0,
             eeg_samples: 0,
@@ -183,11 +181,6 @@ impl Recorder {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default()
-    }
-
-    /// Session kind.
-    pub fn kind(&self) -> &str {
-        &self.kind
     }
 
     /// Engine time of the start, s.
@@ -408,7 +401,11 @@ impl Writer {
             }
         }
         let _ = self.events.get_ref().sync_all();
-        self.manifest.status = if complete { "complete" } else { "incomplete" }.into();
+        self.manifest.status = if complete {
+            SessionStatus::Complete
+        } else {
+            SessionStatus::Incomplete
+        };
         self.manifest.ended_utc = Some(UtcTime::now().rfc3339());
         if let Err(e) = self.manifest.write(&self.folder) {
             tracing::error!(error = %e, "writing the final manifest failed");

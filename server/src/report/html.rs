@@ -43,7 +43,7 @@ impl Built {
             } else {
                 " — not a complete session"
             },
-            status = esc(&r.status)
+            status = esc(&r.status.to_string())
         );
         if !r.notes.is_empty() {
             h.push_str("<ul class=\"notes\">");
@@ -56,7 +56,7 @@ impl Built {
         let mut row = |k: &str, v: String| {
             let _ = write!(h, "<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(&v));
         };
-        row("kind", r.kind.clone());
+        row("kind", r.kind.to_string());
         row("started (UTC)", r.started_utc.clone());
         row("length", format!("{:.1} s", r.duration_secs));
         row("EEG samples", r.eeg_samples.to_string());

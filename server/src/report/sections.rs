@@ -140,7 +140,7 @@ pub(super) fn control(manifest: &Manifest, journal: &Journal) -> (ControlSection
         .windows(2)
         .map(|w| (w[1] - t0, (w[1] - w[0]) * 1e3))
         .collect();
-    let adl = manifest.kind == "adl_task";
+    let adl = manifest.kind == SessionKind::AdlTask;
     let ctx = FigureContext {
         title: format!("{} ({})", manifest.kind, manifest.folder),
         adl: adl.then(|| AdlFigure {
@@ -208,7 +208,7 @@ fn mean_of(v: &[f64]) -> f64 {
 pub(super) fn calibration(dir: &Path, manifest: &Manifest) -> CalibrationSection {
     let root = dir.parent().unwrap_or(Path::new("."));
     let mut req = crate::wire::TrainRequest::default();
-    if manifest.kind == "jaw_calibration" {
+    if manifest.kind == SessionKind::JawCalibration {
         req.jaw = vec![manifest.folder.clone()];
     } else {
         req.imagery = vec![manifest.folder.clone()];

@@ -5,6 +5,8 @@ use softbci_core::control::LmStop;
 use softbci_core::decode::LdaKind;
 use softbci_core::engine::FaultSource;
 
+pub use crate::record::SessionStatus;
+
 use super::*;
 
 /// A closed set of names.
@@ -52,12 +54,12 @@ pub fn name_of<T: Serialize>(value: &T) -> String {
 }
 
 /// `deserialize_with` for a required closed-set field.
-pub(super) fn one<'de, D: serde::Deserializer<'de>, T: Closed>(d: D) -> Result<T, D::Error> {
+pub(crate) fn one<'de, D: serde::Deserializer<'de>, T: Closed>(d: D) -> Result<T, D::Error> {
     T::parse(&String::deserialize(d)?).map_err(serde::de::Error::custom)
 }
 
 /// `deserialize_with` for an optional closed-set field (`null` or absent: none).
-pub(super) fn option<'de, D: serde::Deserializer<'de>, T: Closed>(
+pub(crate) fn option<'de, D: serde::Deserializer<'de>, T: Closed>(
     d: D,
 ) -> Result<Option<T>, D::Error> {
     Option::<String>::deserialize(d)?
@@ -82,6 +84,14 @@ pub enum SessionKind {
     PrivilegedBaseline,
     /// The ADL button task.
     AdlTask,
+}
+
+impl SessionKind {
+    /// Whether the session steers the robot (its report is a control report), not a
+    /// calibration.
+    pub fn is_control(self) -> bool {
+        !matches!(self, Self::ImageryCalibration | Self::JawCalibration)
+    }
 }
 
 impl Closed for SessionKind {
@@ -230,6 +240,28 @@ impl Closed for ClassPrior {
 impl Closed for PipelineChoice {
     const WHAT: &'static str = "pipeline";
     const ALL: &'static [Self] = &[Self::Paper, Self::Riemann, Self::Auto, Self::Shrinkage];
+}
+
+impl std::fmt::Display for SessionKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(&self.name())
+    }
+}
+
+impl std::fmt::Display for SessionStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(&self.name())
+    }
+}
+
+impl Closed for SessionStatus {
+    const WHAT: &'static str = "session status";
+    const ALL: &'static [Self] = &[
+        Self::Recording,
+        Self::Complete,
+        Self::Incomplete,
+        Self::NotRecorded,
+    ];
 }
 
 impl Closed for FaultSource {

@@ -159,9 +159,13 @@ pub struct SessionInfo {
     /// Folder name under the recordings folder (the session's id).
     pub folder: String,
     /// Session kind.
-    pub kind: String,
-    /// `recording`, `complete` or `incomplete` (the server stopped without closing it).
-    pub status: String,
+    #[schema(schema_with = session_kind_schema)]
+    #[serde(deserialize_with = "names::one")]
+    pub kind: SessionKind,
+    /// `recording`, `complete`, `incomplete` (the server stopped without closing it) or
+    /// `not_recorded`.
+    #[schema(schema_with = session_status_schema)]
+    pub status: SessionStatus,
     /// Wall-clock start, RFC 3339 UTC.
     pub started_utc: String,
     /// Length, s (so far, while recording).

@@ -6,7 +6,7 @@ use softbci_core::decode::{ClassPrior, PipelineChoice};
 use softbci_core::engine::FaultSource;
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
 
-use super::names::{Closed, Lda, Mains, SessionKind, Setpoints};
+use super::names::{Closed, Lda, Mains, SessionKind, SessionStatus, Setpoints};
 
 fn number_pair() -> ArrayBuilder {
     ArrayBuilder::new()
@@ -62,6 +62,14 @@ pub(super) fn fault_source_schema() -> utoipa::openapi::Object {
 
 pub(super) fn lm_stop_schema() -> utoipa::openapi::Object {
     string_enum::<LmStop>(false, "Why the LM stopped.")
+}
+
+pub(super) fn session_status_schema() -> utoipa::openapi::Object {
+    string_enum::<SessionStatus>(
+        false,
+        "`recording`, `complete`, `incomplete` (the server stopped without closing it) or \
+         `not_recorded` (recording is off).",
+    )
 }
 
 pub(super) fn session_kind_schema() -> utoipa::openapi::Object {

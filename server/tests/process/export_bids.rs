@@ -8,6 +8,7 @@ use std::process::Command;
 use serde_json::json;
 use softbci_server::journal::Entry;
 use softbci_server::record::{RecMsg, Recorder, SessionSpec};
+use softbci_server::wire::SessionKind;
 
 use crate::common;
 
@@ -15,14 +16,19 @@ const FS: f64 = 125.0;
 
 /// Records a session of `kind` with `seconds` of EEG (a ramp per channel, µV) and a cue every
 /// second from t = 0.5 s; returns its folder. `close` false leaves it recording.
-fn record(root: &Path, kind: &str, seconds: usize, close: bool) -> (PathBuf, Option<Recorder>) {
+fn record(
+    root: &Path,
+    kind: SessionKind,
+    seconds: usize,
+    close: bool,
+) -> (PathBuf, Option<Recorder>) {
     record_for(root, kind, seconds, close, None)
 }
 
 /// [`record`], the manifest naming `participant` (a session of a study).
 fn record_for(
     root: &Path,
-    kind: &str,
+    kind: SessionKind,
     seconds: usize,
     close: bool,
     participant: Option<&str>,
@@ -30,11 +36,11 @@ fn record_for(
     let study = participant.map(|_| softbci_server::record::StudyRef {
         id: "20261218-100000-P02".into(),
         protocol: "paper".into(),
-        step: kind.into(),
+        step: kind.to_string(),
         index: 0,
     });
     let spec = SessionSpec {
-        kind: kind.into(),
+        kind,
         note: Some("export test".into()),
         settings: json!({}),
         eeg_rate_hz: FS,
@@ -232,8 +238,8 @@ print(json.dumps(out))
 fn export_bids_writes_a_dataset_that_passes_offline_rules_and_mne_bids_reads_back() {
     let dir = common::temp_dir("bids");
     let recordings = dir.join("recordings");
-    let (imagery, _) = record(&recordings, "imagery", 4, true);
-    let (jaw, _) = record(&recordings, "jaw", 3, true);
+    let (imagery, _) = record(&recordings, SessionKind::ImageryCalibration, 4, true);
+    let (jaw, _) = record(&recordings, SessionKind::JawCalibration, 3, true);
     let out = dir.join("dataset");
     let o = export(&[
         imagery.to_str().unwrap(),
@@ -248,8 +254,8 @@ fn export_bids_writes_a_dataset_that_passes_offline_rules_and_mne_bids_reads_bac
     assert_eq!(
         sessions,
         [
-            ("1".to_owned(), "imagery".to_owned()),
-            ("2".to_owned(), "jaw".to_owned())
+            ("1".to_owned(), "imagerycalibration".to_owned()),
+            ("2".to_owned(), "jawcalibration".to_owned())
         ]
     );
     let r = Command::new(common::python())
@@ -317,9 +323,9 @@ fn export_bids_writes_a_dataset_that_passes_offline_rules_and_mne_bids_reads_bac
 fn export_bids_refuses_bad_input_with_a_message_and_writes_nothing() {
     let dir = common::temp_dir("bids-bad");
     let recordings = dir.join("recordings");
-    let (good, _) = record(&recordings, "imagery", 2, true);
-    let (no_eeg, _) = record(&recordings, "free", 0, true);
-    let (live, recorder) = record(&recordings, "setpoint", 2, false);
+    let (good, _) = record(&recordings, SessionKind::ImageryCalibration, 2, true);
+    let (no_eeg, _) = record(&recordings, SessionKind::FreeControl, 0, true);
+    let (live, recorder) = record(&recordings, SessionKind::SetpointRegulation, 2, false);
     let out = dir.join("dataset");
     let cases: [(Vec<&str>, &str); 3] = [
         (vec![no_eeg.to_str().unwrap()], "has no EEG"),
@@ -381,10 +387,28 @@ fn export_bids_refuses_bad_input_with_a_message_and_writes_nothing() {
 fn export_bids_names_the_subject_after_the_manifests_participant() {
     let dir = common::temp_dir("bids-participant");
     let recordings = dir.join("recordings");
-    let (a, _) = record_for(&recordings, "imagery", 2, true, Some("P02"));
-    let (b, _) = record_for(&recordings, "jaw", 2, true, Some("P02"));
-    let (other, _) = record_for(&recordings, "setpoint", 2, true, Some("P03"));
-    let (plain, _) = record(&recordings, "free", 2, true);
+    let (a, _) = record_for(
+        &recordings,
+        SessionKind::ImageryCalibration,
+        2,
+        true,
+        Some("P02"),
+    );
+    let (b, _) = record_for(
+        &recordings,
+        SessionKind::JawCalibration,
+        2,
+        true,
+        Some("P02"),
+    );
+    let (other, _) = record_for(
+        &recordings,
+        SessionKind::SetpointRegulation,
+        2,
+        true,
+        Some("P03"),
+    );
+    let (plain, _) = record(&recordings, SessionKind::FreeControl, 2, true);
     let out = dir.join("dataset");
     let path = |p: &PathBuf| p.to_str().unwrap().to_owned();
     // Refused, nothing written: another code than the manifests', two participants at once,

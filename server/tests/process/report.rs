@@ -29,7 +29,7 @@ fn marker(t: f64, kind: &str, detail: serde_json::Value) -> RecMsg {
 /// label on every fifth command whose window ended 30 ms before it.
 fn record(root: &Path, close: bool) -> (PathBuf, Option<Recorder>) {
     let spec = SessionSpec {
-        kind: "setpoint_regulation".into(),
+        kind: softbci_server::wire::SessionKind::SetpointRegulation,
         note: None,
         settings: json!({ "request": { "kind": "setpoint_regulation", "step_secs": 10.0 } }),
         eeg_rate_hz: 125.0,

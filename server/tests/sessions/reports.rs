@@ -149,7 +149,7 @@ async fn a_control_session_report_states_the_metrics_of_its_journal() {
     assert_eq!(softbci_server::record::mark_stale_sessions(&crash_root), 1);
     let cut_report = softbci_server::report::build(&cut, None).unwrap();
     let cr = &cut_report.report;
-    assert_eq!(cr.status, "incomplete");
+    assert_eq!(cr.status, softbci_server::record::SessionStatus::Incomplete);
     assert!(!cr.complete);
     let notes = cr.notes.join(" | ");
     assert!(notes.contains("incomplete"), "{notes}");

@@ -257,7 +257,7 @@ async fn a_step_cut_short_by_a_restart_runs_again_and_both_sessions_stay() {
     assert_eq!(sessions[0], first.as_str());
     assert_ne!(sessions[1], first.as_str());
     let m = softbci_server::record::Manifest::read(&rig.dir.join(&first)).unwrap();
-    assert_eq!(m.status, "incomplete");
+    assert_eq!(m.status, softbci_server::record::SessionStatus::Incomplete);
     assert_eq!(m.participant.as_deref(), Some("P07"));
     let (_, list) = call(&rig, "GET", "/api/sessions", None).await;
     assert_eq!(list.as_array().unwrap().len(), 2, "{list}");

@@ -214,7 +214,10 @@ async fn an_experimenter_runs_the_papers_seven_step_study_from_the_dashboard() {
                 let folder = step["sessions"][0].as_str().unwrap();
                 let m =
                     softbci_server::record::Manifest::read(&rig.recordings.join(folder)).unwrap();
-                assert_eq!((m.kind.as_str(), m.status.as_str()), (kind, "complete"));
+                assert_eq!(
+                    (m.kind.to_string().as_str(), m.status),
+                    (kind, softbci_server::record::SessionStatus::Complete)
+                );
                 assert_eq!(m.participant.as_deref(), Some("P01"));
                 assert_eq!(m.study.map(|s| s.step).as_deref(), Some(id));
             }
