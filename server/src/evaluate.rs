@@ -17,11 +17,11 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Serialize;
+use softbci_core::decode::Classifier;
 use softbci_core::decode::{
     AcrossRunsReport, CueLabel, DecoderConfig, OnlineReport, PipelineChoice, PipelineKind,
     PipelineReport, TrainingReport,
 };
-use softbci_core::experiment::graz::GrazKind;
 
 pub use self::args::{EvaluateArgs, config_from_args};
 pub use self::subject::{evaluate, subject_mains};
@@ -39,7 +39,7 @@ pub struct SubjectResult {
     /// Files used.
     pub files: Vec<PathBuf>,
     /// `imagery` or `jaw`.
-    pub classifier: GrazKind,
+    pub classifier: Classifier,
     /// Trials of the negative class.
     pub n_negative: usize,
     /// Trials of the positive class.

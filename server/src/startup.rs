@@ -1,8 +1,9 @@
 //! Turning validated [`Settings`] into a running pipeline.
 
+use softbci_core::decode::Classifier;
 use softbci_core::decode::{self, DecoderConfig, TrainedDecoder};
 use softbci_core::engine::Engine;
-use softbci_core::experiment::graz::{GrazConfig, GrazKind};
+use softbci_core::experiment::graz::GrazConfig;
 use softbci_core::offline::world::{ParticipantLevel, SimWorld, simulated_calibration};
 use tokio_util::sync::CancellationToken;
 
@@ -31,8 +32,8 @@ pub fn demo_decoder(settings: &Settings) -> Result<TrainedDecoder, LiveError> {
     let mut recordings = Vec::new();
     let mut t = 0.0;
     for (kind, trials, seed) in [
-        (GrazKind::Imagery, DEMO_TRIALS_IMAGERY, 11u64),
-        (GrazKind::Jaw, DEMO_TRIALS_JAW, 12),
+        (Classifier::Imagery, DEMO_TRIALS_IMAGERY, 11u64),
+        (Classifier::Jaw, DEMO_TRIALS_JAW, 12),
     ] {
         let config = GrazConfig {
             trials_per_class: trials,

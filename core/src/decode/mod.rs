@@ -16,6 +16,7 @@
 //! **Invariants:** pure and deterministic (seeded ICA); the online decoder and the trainer run
 //! the same front-end code, so training features are exactly the features seen online.
 
+pub mod classifier;
 pub mod crossval;
 pub mod erds;
 pub mod ica;
@@ -28,6 +29,7 @@ pub mod riemann;
 pub mod stream;
 pub mod train;
 
+pub use classifier::Classifier;
 pub use crossval::{OpenVibeCv, TrialwiseCv};
 pub use erds::{ErdsConfig, ErdsSeries};
 pub use ica::{ArtifactFlag, ComponentReport, FastIca};

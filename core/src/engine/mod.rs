@@ -53,9 +53,10 @@ use crate::control::{
     ContactConfig, ContactEstimate, ContactEstimator, ControlError, ControlInput, ControlOutput,
     ControllerConfig, GainTransition, ImpedanceController, ImpedanceGains, LmStop, PresetBank,
 };
+use crate::decode::Classifier;
 use crate::decode::{Class, DecodedWindow, StreamingDecoder, TrainedDecoder};
 use crate::dsp::Frame;
-use crate::experiment::graz::{GrazConfig, GrazEvent, GrazKind, GrazRun, GrazSchedule};
+use crate::experiment::graz::{GrazConfig, GrazEvent, GrazRun, GrazSchedule};
 use crate::experiment::setpoint::{SetpointReport, SetpointRun, SetpointStep};
 use crate::model::{HsaModel, HsaParams, ModelNumerics, Pose, Vec2, Vec3};
 use crate::quality::{ChannelQuality, QualityConfig, SignalQuality};

@@ -13,7 +13,7 @@ pub enum Protocol {
     /// A Graz calibration run; the attractor does not move.
     Calibration {
         /// Imagery or jaw.
-        graz: GrazKind,
+        graz: Classifier,
         /// Timing and trial count.
         config: GrazConfig,
         /// Seed of the trial order.
@@ -44,11 +44,11 @@ impl Protocol {
         match self {
             Protocol::FreeControl => "free_control",
             Protocol::Calibration {
-                graz: GrazKind::Imagery,
+                graz: Classifier::Imagery,
                 ..
             } => "imagery_calibration",
             Protocol::Calibration {
-                graz: GrazKind::Jaw,
+                graz: Classifier::Jaw,
                 ..
             } => "jaw_calibration",
             Protocol::Setpoint {

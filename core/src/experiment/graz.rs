@@ -3,34 +3,8 @@
 //! period and a random rest. The timeline is computed up front so every cue has an exact time on
 //! the EEG clock; [`GrazRun::advance`] releases the markers whose time has come.
 
+use crate::decode::Classifier;
 use crate::rng::Rng;
-
-/// Which calibration run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
-pub enum GrazKind {
-    /// Right-hand motor imagery vs rest (cues: right arrow / left arrow).
-    Imagery,
-    /// Jaw clench vs relax.
-    Jaw,
-}
-
-impl GrazKind {
-    /// `imagery` or `jaw`: the run's and its classifier's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Imagery => "imagery",
-            Self::Jaw => "jaw",
-        }
-    }
-}
-
-impl std::fmt::Display for GrazKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.name())
-    }
-}
 
 /// The class a trial cues.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -76,10 +50,10 @@ impl CueClass {
     }
 
     /// The two classes of a run, class 1 first.
-    pub fn classes_of(kind: GrazKind) -> [CueClass; 2] {
+    pub fn classes_of(kind: Classifier) -> [CueClass; 2] {
         match kind {
-            GrazKind::Imagery => [CueClass::Rest, CueClass::Imagery],
-            GrazKind::Jaw => [CueClass::Relax, CueClass::Clench],
+            Classifier::Imagery => [CueClass::Rest, CueClass::Imagery],
+            Classifier::Jaw => [CueClass::Relax, CueClass::Clench],
         }
     }
 }
@@ -255,7 +229,7 @@ pub struct Trial {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct GrazSchedule {
     /// Which run.
-    pub kind: GrazKind,
+    pub kind: Classifier,
     /// Settings used.
     pub config: GrazConfig,
     /// Seed of the order and rests.
@@ -273,7 +247,7 @@ impl GrazSchedule {
     ///
     /// # Errors
     /// [`GrazError`] if the configuration is out of range.
-    pub fn new(kind: GrazKind, config: GrazConfig, seed: u64) -> Result<Self, GrazError> {
+    pub fn new(kind: Classifier, config: GrazConfig, seed: u64) -> Result<Self, GrazError> {
         config.validate()?;
         let mut rng = Rng::seed_from_u64(seed);
         let [a, b] = CueClass::classes_of(kind);
@@ -402,7 +376,7 @@ mod tests {
 
     #[test]
     fn the_sequence_is_balanced_seeded_and_shuffled() {
-        let s = GrazSchedule::new(GrazKind::Imagery, GrazConfig::default(), 7).unwrap();
+        let s = GrazSchedule::new(Classifier::Imagery, GrazConfig::default(), 7).unwrap();
         assert_eq!(s.trials.len(), 100);
         let n_imagery = s
             .trials
@@ -410,9 +384,9 @@ mod tests {
             .filter(|t| t.class == CueClass::Imagery)
             .count();
         assert_eq!(n_imagery, 50);
-        let again = GrazSchedule::new(GrazKind::Imagery, GrazConfig::default(), 7).unwrap();
+        let again = GrazSchedule::new(Classifier::Imagery, GrazConfig::default(), 7).unwrap();
         assert_eq!(s, again);
-        let other = GrazSchedule::new(GrazKind::Imagery, GrazConfig::default(), 8).unwrap();
+        let other = GrazSchedule::new(Classifier::Imagery, GrazConfig::default(), 8).unwrap();
         assert_ne!(
             s.trials.iter().map(|t| t.class).collect::<Vec<_>>(),
             other.trials.iter().map(|t| t.class).collect::<Vec<_>>()
@@ -429,7 +403,7 @@ mod tests {
     #[test]
     fn trial_timing_follows_the_graz_protocol() {
         let cfg = GrazConfig::default();
-        let s = GrazSchedule::new(GrazKind::Jaw, cfg, 1).unwrap();
+        let s = GrazSchedule::new(Classifier::Jaw, cfg, 1).unwrap();
         assert!(
             s.trials
                 .iter()
@@ -464,7 +438,7 @@ mod tests {
             trials_per_class: 2,
             ..GrazConfig::default()
         };
-        let s = GrazSchedule::new(GrazKind::Imagery, cfg, 3).unwrap();
+        let s = GrazSchedule::new(Classifier::Imagery, cfg, 3).unwrap();
         let total = s.markers.len();
         let end = s.duration_secs;
         let mut run = GrazRun::start(s, 100.0);
@@ -510,7 +484,7 @@ mod tests {
         ];
         for cfg in bad {
             assert!(
-                GrazSchedule::new(GrazKind::Imagery, cfg, 0).is_err(),
+                GrazSchedule::new(Classifier::Imagery, cfg, 0).is_err(),
                 "{cfg:?}"
             );
         }

@@ -3,11 +3,12 @@
 
 use std::hash::{Hash, Hasher};
 
+use softbci_core::decode::Classifier;
 use softbci_core::decode::{self, DecoderConfig};
 use softbci_core::engine::{
     Command, Engine, EngineConfig, Event, MarkerKind, Mode, Output, Protocol,
 };
-use softbci_core::experiment::graz::{CueClass, GrazConfig, GrazEvent, GrazKind};
+use softbci_core::experiment::graz::{CueClass, GrazConfig, GrazEvent};
 use softbci_core::experiment::setpoint::{SetpointStep, paper_sequence};
 use softbci_core::offline::world::{
     ParticipantLevel, SimWorld, WorldConfig, simulated_calibration,
@@ -80,7 +81,7 @@ fn a_calibration_run_emits_every_cue_and_keeps_the_attractor_still() {
     e.handle(
         0.0,
         Event::Command(Command::Start(Protocol::Calibration {
-            graz: GrazKind::Imagery,
+            graz: Classifier::Imagery,
             config,
             seed: 9,
         })),
@@ -144,7 +145,7 @@ fn the_signal_level_participant_trained_decoder_drives_the_attractor() {
     let mut w = world(ParticipantLevel::Signal, 21);
     let mut recordings = Vec::new();
     let mut t = 0.0;
-    for (graz, trials, seed) in [(GrazKind::Imagery, 20, 1u64), (GrazKind::Jaw, 10, 2)] {
+    for (graz, trials, seed) in [(Classifier::Imagery, 20, 1u64), (Classifier::Jaw, 10, 2)] {
         let config = GrazConfig {
             trials_per_class: trials,
             ..GrazConfig::default()
@@ -233,7 +234,7 @@ fn the_simulated_participant_follows_cues_independent_of_the_step_size() {
             ..GrazConfig::default()
         };
         let (rec, _) =
-            simulated_calibration(&mut e, &mut w, 0.0, dt, GrazKind::Imagery, config, 1).unwrap();
+            simulated_calibration(&mut e, &mut w, 0.0, dt, Classifier::Imagery, config, 1).unwrap();
         let (_, report) = decode::train(&[rec], &DecoderConfig::paper()).unwrap();
         accuracies.push(
             report

@@ -6,10 +6,11 @@
 use std::hint::black_box;
 
 use softbci_core::bmi::{ImageryClass, LabelPair};
+use softbci_core::decode::Classifier;
 use softbci_core::decode::{self, DecoderConfig, TrainedDecoder};
 use softbci_core::dsp::Frame;
 use softbci_core::engine::{Command, Engine, EngineConfig, Event, Output, Protocol};
-use softbci_core::experiment::graz::{GrazConfig, GrazKind};
+use softbci_core::experiment::graz::GrazConfig;
 use softbci_core::offline::world::{
     ParticipantLevel, SimWorld, WorldConfig, simulated_calibration,
 };
@@ -49,8 +50,8 @@ pub fn calibrate(imagery_trials: usize, jaw_trials: usize) -> (TrainedDecoder, V
     let mut recordings = Vec::new();
     let mut t = 0.0;
     for (kind, trials, seed) in [
-        (GrazKind::Imagery, imagery_trials, 11u64),
-        (GrazKind::Jaw, jaw_trials, 12),
+        (Classifier::Imagery, imagery_trials, 11u64),
+        (Classifier::Jaw, jaw_trials, 12),
     ] {
         let config = GrazConfig {
             trials_per_class: trials,

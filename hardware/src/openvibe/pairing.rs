@@ -2,14 +2,7 @@
 
 use super::*;
 
-/// Which classifier a stream carries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Classifier {
-    /// Jaw clench vs plain EEG (axis switch).
-    Jaw,
-    /// Motor imagery vs rest (direction).
-    Imagery,
-}
+pub use softbci_core::decode::Classifier;
 
 /// One received stimulation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -3,12 +3,12 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use softbci_core::decode::Classifier;
 use softbci_core::decode::{
     ClassifierReport, DecoderConfig, PipelineChoice, PipelineKind, TrainingReport, across_runs,
     pseudo_online, train,
 };
 use softbci_core::dsp::{Derivation, MainsEstimate, detect_mains};
-use softbci_core::experiment::graz::GrazKind;
 use softbci_hardware::edf::read_edf;
 
 use super::args::{EvaluateArgs, Notch, config_from_args, notch_arg};
@@ -63,15 +63,15 @@ fn subject_rows(
         .as_ref()
         .map(|i| i.removed.clone())
         .unwrap_or_default();
-    let rows: Vec<(GrazKind, &ClassifierReport)> = [
-        (GrazKind::Imagery, &report.imagery),
-        (GrazKind::Jaw, &report.jaw),
+    let rows: Vec<(Classifier, &ClassifierReport)> = [
+        (Classifier::Imagery, &report.imagery),
+        (Classifier::Jaw, &report.jaw),
     ]
     .into_iter()
     .filter_map(|(n, r)| r.as_ref().map(|r| (n, r)))
     .collect();
     let made: Vec<(
-        GrazKind,
+        Classifier,
         usize,
         usize,
         softbci_core::decode::BinaryMetrics,
@@ -190,7 +190,7 @@ pub fn evaluate(
             };
             for r in rows
                 .iter_mut()
-                .filter(|r| r.classifier == GrazKind::Imagery)
+                .filter(|r| r.classifier == Classifier::Imagery)
             {
                 r.across_runs = Some(ar.clone());
             }

@@ -26,6 +26,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use softbci_core::decode::Classifier;
 use softbci_core::decode::TrainedDecoder;
 use softbci_core::dsp::Frame;
 use softbci_core::engine::{
@@ -33,7 +34,7 @@ use softbci_core::engine::{
     Protocol,
 };
 use softbci_core::experiment::adl::{ButtonConfig, ButtonTask};
-use softbci_core::experiment::graz::{GrazConfig, GrazKind};
+use softbci_core::experiment::graz::GrazConfig;
 use softbci_core::experiment::setpoint::{paper_sequence, random_sequence};
 use softbci_core::model::Vec2;
 use softbci_core::offline::runner::AdlTask;

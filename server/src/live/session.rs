@@ -85,8 +85,8 @@ impl ControlLoop {
             }
         };
         match req.kind {
-            SessionKind::ImageryCalibration => graz(GrazKind::Imagery),
-            SessionKind::JawCalibration => graz(GrazKind::Jaw),
+            SessionKind::ImageryCalibration => graz(Classifier::Imagery),
+            SessionKind::JawCalibration => graz(Classifier::Jaw),
             SessionKind::FreeControl => Ok(Protocol::FreeControl),
             SessionKind::SetpointRegulation => Ok(Protocol::Setpoint {
                 steps: steps()?,

@@ -3,7 +3,8 @@
 use std::time::Duration;
 
 use serde_json::{Value, json};
-use softbci_core::experiment::graz::{CueClass, GrazConfig, GrazEvent, GrazKind, GrazSchedule};
+use softbci_core::decode::Classifier;
+use softbci_core::experiment::graz::{CueClass, GrazConfig, GrazEvent, GrazSchedule};
 use softbci_e2e::Console;
 use softbci_e2e::browser::{Browser, rest};
 
@@ -61,10 +62,10 @@ fn expected_symbols(phase: &str, class: &str) -> Vec<&'static str> {
 
 /// Runs one calibration of `kind` with 2 trials per class and checks that the cue page showed,
 /// phase by phase, what the server's schedule says, never before the server said it.
-async fn cue_run(b: &Browser, rig: &Console, kind: GrazKind, seed: u64) -> usize {
+async fn cue_run(b: &Browser, rig: &Console, kind: Classifier, seed: u64) -> usize {
     let name = match kind {
-        GrazKind::Imagery => "imagery_calibration",
-        GrazKind::Jaw => "jaw_calibration",
+        Classifier::Imagery => "imagery_calibration",
+        Classifier::Jaw => "jaw_calibration",
     };
     let config = GrazConfig {
         trials_per_class: 2,
@@ -223,8 +224,8 @@ async fn the_cue_page_shows_fixation_cues_and_rest_as_the_server_schedules_them(
     )
     .await;
 
-    cue_run(&b, &rig, GrazKind::Imagery, 5).await;
-    cue_run(&b, &rig, GrazKind::Jaw, 6).await;
+    cue_run(&b, &rig, Classifier::Imagery, 5).await;
+    cue_run(&b, &rig, Classifier::Jaw, 6).await;
     b.assert_no_js_errors("/cue").await;
     // The check sees errors: an uncaught exception and a console.error are reported.
     b.eval("setTimeout(() => { throw new Error('probe-uncaught'); }, 0); console.error('probe-console'); return true;")

@@ -17,11 +17,11 @@ impl Candidates<'_> {
     /// Trains the `which` classifier; `None` when the recordings hold no cue of its classes.
     pub(super) fn train(
         &self,
-        which: Which,
+        which: Classifier,
     ) -> Result<Option<(ClassifierModel, ClassifierReport)>, TrainError> {
         let (neg, pos) = match which {
-            Which::Imagery => (CueLabel::Rest, CueLabel::Imagery),
-            Which::Jaw => (CueLabel::NoClench, CueLabel::Clench),
+            Classifier::Imagery => (CueLabel::Rest, CueLabel::Imagery),
+            Classifier::Jaw => (CueLabel::NoClench, CueLabel::Clench),
         };
         let any_cue = self
             .recordings
@@ -42,10 +42,7 @@ impl Candidates<'_> {
             .unwrap_or_default();
         let n_pos = labels.iter().filter(|p| **p).count();
         let n_neg = labels.len() - n_pos;
-        let classifier = match which {
-            Which::Imagery => "imagery",
-            Which::Jaw => "jaw",
-        };
+        let classifier = which.name();
         let needed = self.config.cv.folds.max(2);
         for (class, got) in [(neg, n_neg), (pos, n_pos)] {
             if got < needed {

@@ -39,22 +39,16 @@ impl CueLabel {
         }
     }
 
-    pub(super) fn classifier(self) -> Which {
+    pub(super) fn classifier(self) -> Classifier {
         match self {
-            Self::Rest | Self::Imagery => Which::Imagery,
-            Self::NoClench | Self::Clench => Which::Jaw,
+            Self::Rest | Self::Imagery => Classifier::Imagery,
+            Self::NoClench | Self::Clench => Classifier::Jaw,
         }
     }
 
     pub(super) fn is_positive(self) -> bool {
         matches!(self, Self::Imagery | Self::Clench)
     }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Which {
-    Imagery,
-    Jaw,
 }
 
 /// One cue event.

@@ -40,6 +40,7 @@ use super::pipeline::{
     self, Candidate, CandidateReport, Fitted, PipelineChoice, PipelineKind, PipelineReport,
     SelectionReport, candidate_score, choose, inner_folds, nested_cv,
 };
+use crate::decode::Classifier;
 use crate::dsp::{
     Band, BandKind, Derivation, DspError, FeatureExtractor, FeatureKind, Frame, FrontEndConfig,
     Montage, N_CHANNELS, SosFilter, butter, iirnotch, resample_poly,
@@ -57,7 +58,6 @@ use artifacts::fit_ica;
 pub use artifacts::propose;
 use classifier::Candidates;
 pub use config::{CvConfig, DecoderConfig, EpochConfig, IcaConfig, IcaRemoval, TrainError};
-use input::Which;
 pub use input::{Cue, CueLabel, TrainingRecording};
 pub use report::{ClassifierReport, ErdsCurve, IcaReport, RecordingSummary, TrainingReport};
 pub use select::pipeline_front_end;
@@ -109,8 +109,8 @@ pub fn train(
         per_variant: &per_variant,
         ica: ica.as_ref(),
     };
-    let imagery = candidates.train(Which::Imagery)?;
-    let jaw = candidates.train(Which::Jaw)?;
+    let imagery = candidates.train(Classifier::Imagery)?;
+    let jaw = candidates.train(Classifier::Jaw)?;
     if imagery.is_none() && jaw.is_none() {
         return Err(TrainError::NoCues {
             recordings: names(recordings),

@@ -24,7 +24,7 @@ pub(super) struct Extracted {
 }
 
 /// The feature windows of one classifier's trials from one variant's extractions.
-pub(super) fn window_set(extracted: &[Extracted], which: Which) -> WindowSet {
+pub(super) fn window_set(extracted: &[Extracted], which: Classifier) -> WindowSet {
     let mut set = WindowSet::default();
     let mut trial = 0;
     for ex in extracted {

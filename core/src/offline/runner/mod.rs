@@ -14,6 +14,7 @@
 
 use crate::bmi::Axis;
 use crate::control::ImpedanceGains;
+use crate::decode::Classifier;
 use crate::decode::{DecoderConfig, TrainedDecoder};
 use crate::engine::{
     Command, Counters, Engine, EngineBuildError, EngineConfig, Event, MarkerKind, Output, Protocol,
@@ -21,7 +22,7 @@ use crate::engine::{
 use crate::experiment::adl::{
     AdlError, AdlReport, ButtonConfig, ButtonTask, PresetPolicy, PresetPolicyRun, PushButton,
 };
-use crate::experiment::graz::{GrazConfig, GrazKind};
+use crate::experiment::graz::GrazConfig;
 use crate::experiment::setpoint::{SetpointReport, SetpointStep};
 use crate::model::Vec2;
 use crate::offline::world::{ParticipantLevel, SimWorld, WorldConfig, simulated_calibration};
@@ -316,9 +317,13 @@ fn calibrate(
     let mut recordings = Vec::with_capacity(2);
     let mut t = 0.0;
     for (graz, trials, seed) in [
-        (GrazKind::Imagery, plan.imagery_trials_per_class, plan.seed),
         (
-            GrazKind::Jaw,
+            Classifier::Imagery,
+            plan.imagery_trials_per_class,
+            plan.seed,
+        ),
+        (
+            Classifier::Jaw,
             plan.jaw_trials_per_class,
             plan.seed.wrapping_add(1),
         ),

@@ -13,7 +13,7 @@ pub fn simulated_calibration(
     world: &mut SimWorld,
     t0_secs: f64,
     dt_secs: f64,
-    graz: crate::experiment::graz::GrazKind,
+    graz: crate::decode::Classifier,
     config: crate::experiment::graz::GrazConfig,
     seed: u64,
 ) -> Result<(crate::decode::TrainingRecording, f64), SimError> {
