@@ -8,7 +8,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use softbci_core::decode::{
-    Cue, CueLabel, DecodedWindow, DecoderConfig, PipelineChoice, StreamingDecoder, TrainedDecoder,
+    Cue, CueClass, DecodedWindow, DecoderConfig, PipelineChoice, StreamingDecoder, TrainedDecoder,
     TrainingRecording, train,
 };
 use softbci_core::dsp::{Band, FeatureExtractor, Frame, FrontEndConfig};
@@ -21,10 +21,10 @@ fn recording(seed: u64, secs: f64) -> TrainingRecording {
     let mut rng = Rng::seed_from_u64(seed);
     let n = (secs * FS) as usize;
     let labels = [
-        CueLabel::Rest,
-        CueLabel::Imagery,
-        CueLabel::NoClench,
-        CueLabel::Clench,
+        CueClass::Rest,
+        CueClass::Imagery,
+        CueClass::Relax,
+        CueClass::Clench,
     ];
     let mut cues = Vec::new();
     let mut samples = Vec::with_capacity(n);
@@ -37,8 +37,8 @@ fn recording(seed: u64, secs: f64) -> TrainingRecording {
         if since == 0.0 && t > 1.0 && t + 4.0 < secs {
             cues.push(Cue { t_secs: t, label });
         }
-        let erd = label == CueLabel::Imagery && (0.3..2.8).contains(&since);
-        let emg = label == CueLabel::Clench && (0.2..2.8).contains(&since);
+        let erd = label == CueClass::Imagery && (0.3..2.8).contains(&since);
+        let emg = label == CueClass::Clench && (0.2..2.8).contains(&since);
         let mu = (2.0 * std::f64::consts::PI * 11.0 * t).sin() * 8.0;
         let mut f = [0.0; 3];
         for c in 0..3 {

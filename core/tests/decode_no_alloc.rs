@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use softbci_core::decode::{
-    Cue, CueLabel, DecodedWindow, DecoderConfig, IcaRemoval, PipelineChoice, StreamingDecoder,
+    Cue, CueClass, DecodedWindow, DecoderConfig, IcaRemoval, PipelineChoice, StreamingDecoder,
     TrainingRecording, train,
 };
 use softbci_core::dsp::Band;
@@ -17,10 +17,10 @@ fn recording() -> TrainingRecording {
     let mut rng = Rng::seed_from_u64(11);
     let fs = 125.0;
     let labels = [
-        CueLabel::Rest,
-        CueLabel::Imagery,
-        CueLabel::NoClench,
-        CueLabel::Clench,
+        CueClass::Rest,
+        CueClass::Imagery,
+        CueClass::Relax,
+        CueClass::Clench,
     ];
     let n = (240.0 * fs) as usize;
     let mut samples = Vec::with_capacity(n);
@@ -35,8 +35,8 @@ fn recording() -> TrainingRecording {
             });
         }
         let since = (i % 500) as f64 / fs;
-        let erd = labels[k % 4] == CueLabel::Imagery && (0.3..2.8).contains(&since);
-        let emg = labels[k % 4] == CueLabel::Clench && (0.2..2.8).contains(&since);
+        let erd = labels[k % 4] == CueClass::Imagery && (0.3..2.8).contains(&since);
+        let emg = labels[k % 4] == CueClass::Clench && (0.2..2.8).contains(&since);
         let mu = (2.0 * std::f64::consts::PI * 11.0 * t).sin() * if erd { 3.0 } else { 8.0 };
         let mut f = [0.0; 3];
         for (c, v) in f.iter_mut().enumerate() {

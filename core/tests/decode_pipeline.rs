@@ -14,7 +14,7 @@ mod streaming;
 mod training;
 
 use softbci_core::decode::{
-    Cue, CueLabel, DecodedWindow, DecoderConfig, PipelineChoice, StreamingDecoder, TrainedDecoder,
+    Cue, CueClass, DecodedWindow, DecoderConfig, PipelineChoice, StreamingDecoder, TrainedDecoder,
     TrainingRecording, train,
 };
 use softbci_core::dsp::FeatureExtractor;
@@ -25,7 +25,7 @@ const FS: f64 = 125.0;
 /// Synthetic 3-derivation EEG: pink-ish noise plus an 11 Hz rhythm that imagery trials suppress
 /// (ERD, ×0.4 on derivation 0, ×0.7 on 2) from 0.3 s to 2.8 s after the cue, and 25–40 Hz EMG
 /// bursts during jaw clenches. Cues every 4 s.
-fn synthetic(seed: u64, labels: &[CueLabel]) -> TrainingRecording {
+fn synthetic(seed: u64, labels: &[CueClass]) -> TrainingRecording {
     let mut rng = Rng::seed_from_u64(seed);
     let cue_every = (4.0 * FS) as usize;
     let lead = (3.0 * FS) as usize;
@@ -47,8 +47,8 @@ fn synthetic(seed: u64, labels: &[CueLabel]) -> TrainingRecording {
             -1.0
         };
         let label = labels.get(k).copied();
-        let erd = label == Some(CueLabel::Imagery) && (0.3..2.8).contains(&since);
-        let emg = label == Some(CueLabel::Clench) && (0.2..2.8).contains(&since);
+        let erd = label == Some(CueClass::Imagery) && (0.3..2.8).contains(&since);
+        let emg = label == Some(CueClass::Clench) && (0.2..2.8).contains(&since);
         let mu = (2.0 * std::f64::consts::PI * 11.0 * t).sin() * 8.0;
         let gain = if erd {
             [0.4, 1.0, 0.7]
@@ -82,7 +82,7 @@ fn synthetic(seed: u64, labels: &[CueLabel]) -> TrainingRecording {
     }
 }
 
-fn alternating(n: usize, a: CueLabel, b: CueLabel) -> Vec<CueLabel> {
+fn alternating(n: usize, a: CueClass, b: CueClass) -> Vec<CueClass> {
     (0..n).map(|k| if k % 2 == 0 { a } else { b }).collect()
 }
 
@@ -156,7 +156,7 @@ fn bits(w: &[DecodedWindow]) -> Vec<(u64, u64, bool)> {
 
 static FIXTURE: std::sync::LazyLock<(TrainedDecoder, TrainingRecording)> =
     std::sync::LazyLock::new(|| {
-        let rec = synthetic(4, &alternating(10, CueLabel::Rest, CueLabel::Imagery));
+        let rec = synthetic(4, &alternating(10, CueClass::Rest, CueClass::Imagery));
         let (model, _) = train(std::slice::from_ref(&rec), &imagery_config()).unwrap();
         (model, rec)
     });

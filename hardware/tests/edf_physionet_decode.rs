@@ -10,7 +10,7 @@
 use std::path::PathBuf;
 
 use softbci_core::decode::{
-    ClassPrior, Cue, CueLabel, DecoderConfig, EpochConfig, PipelineChoice, TrainingRecording, train,
+    ClassPrior, Cue, CueClass, DecoderConfig, EpochConfig, PipelineChoice, TrainingRecording, train,
 };
 use softbci_core::dsp::Derivation;
 use softbci_hardware::edf::read_edf;
@@ -35,8 +35,8 @@ fn recording(run: &str, cfg: &DecoderConfig) -> TrainingRecording {
         .iter()
         .filter_map(|a| {
             match a.text.as_str() {
-                "T0" => Some(CueLabel::Rest),
-                "T2" => Some(CueLabel::Imagery),
+                "T0" => Some(CueClass::Rest),
+                "T2" => Some(CueClass::Imagery),
                 _ => None,
             }
             .map(|label| Cue {
@@ -100,7 +100,7 @@ fn s001_right_fist_imagery_vs_rest_reaches_the_target() {
         .erds
         .iter()
         .find(|c| {
-            c.class == CueLabel::Imagery && c.channel_name == "FC3-CP3" && c.band.lo_hz == 8.0
+            c.class == CueClass::Imagery && c.channel_name == "FC3-CP3" && c.band.lo_hz == 8.0
         })
         .unwrap();
     assert!(

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, bail};
 use softbci_core::decode::{
-    ClassPrior, Cue, CueLabel, DecoderConfig, PipelineChoice, PipelineKind, TrainingRecording,
+    ClassPrior, Cue, CueClass, DecoderConfig, PipelineChoice, PipelineKind, TrainingRecording,
     train,
 };
 use softbci_core::dsp::Derivation;
@@ -25,15 +25,15 @@ use softbci_hardware::edf::{EdfFile, read_edf};
 ///
 /// # Errors
 /// A message naming the bad entry.
-pub fn parse_classes(text: &str) -> anyhow::Result<Vec<(String, CueLabel)>> {
-    let map: Vec<(String, CueLabel)> = text
+pub fn parse_classes(text: &str) -> anyhow::Result<Vec<(String, CueClass)>> {
+    let map: Vec<(String, CueClass)> = text
         .split(',')
         .filter(|e| !e.trim().is_empty())
         .map(|e| {
             let (code, class) = e
                 .split_once('=')
                 .with_context(|| format!("--classes: {e:?} is not CODE=CLASS"))?;
-            let label = CueLabel::parse(class).with_context(|| {
+            let label = CueClass::parse(class).with_context(|| {
                 format!("--classes: unknown class {class:?} (rest, imagery, none, clench)")
             })?;
             Ok((code.trim().to_string(), label))
@@ -88,7 +88,7 @@ pub fn select_files(dir: &Path, runs: Option<&str>) -> anyhow::Result<Vec<PathBu
 pub fn load_recording(
     path: &Path,
     cfg: &DecoderConfig,
-    classes: &[(String, CueLabel)],
+    classes: &[(String, CueClass)],
 ) -> anyhow::Result<TrainingRecording> {
     Ok(read_recording(path, cfg, classes)?.0)
 }
@@ -103,7 +103,7 @@ const ZERO_CHANNEL: &str = "softbci-zero-reference";
 fn read_recording(
     path: &Path,
     cfg: &DecoderConfig,
-    classes: &[(String, CueLabel)],
+    classes: &[(String, CueClass)],
 ) -> anyhow::Result<(TrainingRecording, EdfFile)> {
     let edf = read_edf(path)?;
     let mut derivations: Vec<Derivation> = cfg
@@ -175,12 +175,12 @@ fn read_recording(
 
 /// The class a mapped annotation plays as (the jaw calibration's "relax" is not played: the
 /// participant's rest is the imagery calibration's rest).
-fn play_class(label: CueLabel) -> Option<Intent> {
+fn play_class(label: CueClass) -> Option<Intent> {
     match label {
-        CueLabel::Rest => Some(Intent::Rest),
-        CueLabel::Imagery => Some(Intent::Imagery),
-        CueLabel::Clench => Some(Intent::Clench),
-        CueLabel::NoClench => None,
+        CueClass::Rest => Some(Intent::Rest),
+        CueClass::Imagery => Some(Intent::Imagery),
+        CueClass::Clench => Some(Intent::Clench),
+        CueClass::Relax => None,
     }
 }
 
@@ -193,7 +193,7 @@ fn play_class(label: CueLabel) -> Option<Intent> {
 pub fn load_play_recording(
     path: &Path,
     cfg: &DecoderConfig,
-    classes: &[(String, CueLabel)],
+    classes: &[(String, CueClass)],
 ) -> anyhow::Result<PlayRecording> {
     let (rec, edf) = read_recording(path, cfg, classes)?;
     let len_secs = rec.samples.len() as f64 / cfg.front_end.fs_hz;
@@ -309,7 +309,7 @@ pub struct EegSourceSummary {
     /// Class priors of the decoder's LDAs.
     pub prior: ClassPrior,
     /// Annotation → class mapping.
-    pub classes: Vec<(String, CueLabel)>,
+    pub classes: Vec<(String, CueClass)>,
     /// Files the decoder was trained on.
     pub train_files: Vec<PathBuf>,
     /// Files the EEG is played from.
@@ -438,7 +438,7 @@ impl EegSourceArgs {
             let rec = load_recording(f, &cfg, &classes)?;
             train_recs.push(rec);
         }
-        for (needed, name) in [(CueLabel::Rest, "rest"), (CueLabel::Imagery, "imagery")] {
+        for (needed, name) in [(CueClass::Rest, "rest"), (CueClass::Imagery, "imagery")] {
             if !train_recs
                 .iter()
                 .any(|r| r.cues.iter().any(|c| c.label == needed))
@@ -458,7 +458,7 @@ impl EegSourceArgs {
         // will produce, on the training runs' own EEG.
         let synthetic_jaw = !train_recs
             .iter()
-            .any(|r| r.cues.iter().any(|c| c.label == CueLabel::Clench));
+            .any(|r| r.cues.iter().any(|c| c.label == CueClass::Clench));
         if synthetic_jaw {
             let jaw: Vec<TrainingRecording> = train_recs
                 .iter()

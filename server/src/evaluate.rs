@@ -19,7 +19,7 @@ use anyhow::Context;
 use serde::Serialize;
 use softbci_core::decode::Classifier;
 use softbci_core::decode::{
-    AcrossRunsReport, CueLabel, DecoderConfig, OnlineReport, PipelineChoice, PipelineKind,
+    AcrossRunsReport, CueClass, DecoderConfig, OnlineReport, PipelineChoice, PipelineKind,
     PipelineReport, TrainingReport,
 };
 
@@ -100,7 +100,7 @@ pub struct EvaluationOutput {
     /// Settings.
     pub config: DecoderConfig,
     /// Annotation → class mapping.
-    pub classes: Vec<(String, CueLabel)>,
+    pub classes: Vec<(String, CueClass)>,
     /// Per subject (and classifier).
     pub subjects: Vec<SubjectResult>,
     /// Mean trial-wise balanced accuracy over `subjects`.

@@ -7,11 +7,10 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 
 use softbci_core::decode::{
-    self, Cue, CueLabel, DecoderConfig, IcaRemoval, TrainedDecoder, TrainingRecording,
+    self, Cue, CueClass, DecoderConfig, IcaRemoval, TrainedDecoder, TrainingRecording,
     TrainingReport,
 };
 use softbci_core::dsp::detect_mains;
-use softbci_core::experiment::graz::CueClass;
 use softbci_hardware::edf;
 
 use crate::record::{DERIVATIONS, Manifest};
@@ -81,15 +80,6 @@ impl TrainingStore {
     }
 }
 
-fn cue_label(text: &str) -> Option<CueLabel> {
-    CueClass::from_annotation(text).map(|c| match c {
-        CueClass::Rest => CueLabel::Rest,
-        CueClass::Imagery => CueLabel::Imagery,
-        CueClass::Relax => CueLabel::NoClench,
-        CueClass::Clench => CueLabel::Clench,
-    })
-}
-
 /// Reads a recorded session as a training recording (EEG from the EDF+ file, cues from its
 /// annotations, both on the file's clock).
 ///
@@ -129,7 +119,7 @@ pub fn read_session(root: &Path, folder: &str) -> Result<TrainingRecording, Trai
         .annotations
         .iter()
         .filter_map(|a| {
-            cue_label(&a.text).map(|label| Cue {
+            CueClass::from_annotation(&a.text).map(|label| Cue {
                 t_secs: a.onset_secs,
                 label,
             })

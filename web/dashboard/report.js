@@ -7,8 +7,8 @@ import { el, fmt, pct } from "/js/dom.js";
 import { PAPER_THRESHOLD } from "/js/protocol.js";
 import { accuracyBars, svgLinePlot } from "./plots.js";
 
-const CLASS_COLOUR = { rest: "#5aa9ff", imagery: "#ff9f43", no_clench: "#5aa9ff", clench: "#ff5f7e" };
-const CLASS_NAME = { rest: "rest", imagery: "right-hand imagery", no_clench: "relax", clench: "clench" };
+const CLASS_COLOUR = { rest: "#5aa9ff", imagery: "#ff9f43", relax: "#5aa9ff", clench: "#ff5f7e" };
+const CLASS_NAME = { rest: "rest", imagery: "right-hand imagery", relax: "relax", clench: "clench" };
 
 function confusion(m, neg, pos) {
   const c = m.confusion;

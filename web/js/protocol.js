@@ -466,8 +466,8 @@
 
 /**
  * @typedef {Object} ClassifierReport
- * @property {CueLabel} negative
- * @property {CueLabel} positive
+ * @property {CueClass} negative
+ * @property {CueClass} positive
  * @property {number} n_negative_trials
  * @property {number} n_positive_trials
  * @property {number} n_windows
@@ -490,7 +490,7 @@
  * @property {string} reason
  */
 
-/** @typedef {"rest"|"imagery"|"no_clench"|"clench"} CueLabel */
+/** @typedef {"rest"|"imagery"|"relax"|"clench"} CueClass A cued class: its classifier's negative or positive class. */
 
 /**
  * @typedef {Object} OpenVibeCv
@@ -533,7 +533,7 @@
 
 /**
  * @typedef {Object} ErdsCurve
- * @property {CueLabel} class
+ * @property {CueClass} class
  * @property {number} channel
  * @property {string} channel_name
  * @property {{lo_hz: number, hi_hz: number}} band

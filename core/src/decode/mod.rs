@@ -29,6 +29,7 @@ pub mod riemann;
 pub mod stream;
 pub mod train;
 
+pub use crate::experiment::graz::CueClass;
 pub use classifier::Classifier;
 pub use crossval::{OpenVibeCv, TrialwiseCv};
 pub use erds::{ErdsConfig, ErdsSeries};
@@ -45,7 +46,7 @@ pub use pipeline::{
 pub use riemann::{Mdm, TangentSpace};
 pub use stream::{DecodeError, DecodedWindow, StreamingDecoder};
 pub use train::{
-    ClassifierReport, Cue, CueLabel, CvConfig, DecoderConfig, EpochConfig, ErdsCurve, IcaConfig,
-    IcaRemoval, IcaReport, RecordingSummary, TrainError, TrainingRecording, TrainingReport,
-    TrialFeatures, pipeline_front_end, train, trial_features,
+    ClassifierReport, Cue, CvConfig, DecoderConfig, EpochConfig, ErdsCurve, IcaConfig, IcaRemoval,
+    IcaReport, RecordingSummary, TrainError, TrainingRecording, TrainingReport, TrialFeatures,
+    pipeline_front_end, train, trial_features,
 };

@@ -20,7 +20,8 @@ use super::metrics::{BinaryMetrics, binary_metrics};
 use super::model::{ClassifierModel, TrainedDecoder};
 use super::riemann::TangentSpace;
 use super::stream::StreamingDecoder;
-use super::train::{CueLabel, DecoderConfig, TrainError, TrainingRecording, trial_features};
+use super::train::{DecoderConfig, TrainError, TrainingRecording, trial_features};
+use crate::experiment::graz::CueClass;
 
 /// Attractor step per label, m (the paper: 0.2 mm).
 pub const LABEL_STEP_M: f64 = 0.2e-3;
@@ -45,10 +46,10 @@ pub struct OnlineReport {
     pub rest_drift_mm_per_s: f64,
 }
 
-fn cue_class(label: CueLabel) -> Option<bool> {
+fn cue_class(label: CueClass) -> Option<bool> {
     match label {
-        CueLabel::Imagery => Some(true),
-        CueLabel::Rest => Some(false),
+        CueClass::Imagery => Some(true),
+        CueClass::Rest => Some(false),
         _ => None,
     }
 }

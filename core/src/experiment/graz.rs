@@ -15,13 +15,49 @@ pub enum CueClass {
     Rest,
     /// Right-hand imagery (right arrow). Imagery classifier class 2.
     Imagery,
-    /// Relax the jaw. Jaw classifier class 1.
+    /// Relax the jaw. Jaw classifier class 1 (`no_clench` in files before this name).
+    #[cfg_attr(feature = "serde", serde(alias = "no_clench"))]
     Relax,
     /// Clench the jaw. Jaw classifier class 2.
     Clench,
 }
 
 impl CueClass {
+    /// Lower-case name (`rest`, `imagery`, `relax`, `clench`), the serde name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rest => "rest",
+            Self::Imagery => "imagery",
+            Self::Relax => "relax",
+            Self::Clench => "clench",
+        }
+    }
+
+    /// Parses a class name (`rest`, `imagery`/`mi`, `relax`/`no_clench`/`none`/`eeg`,
+    /// `clench`/`jaw`).
+    pub fn parse(text: &str) -> Option<Self> {
+        match text.trim().to_lowercase().replace('-', "_").as_str() {
+            "rest" => Some(Self::Rest),
+            "imagery" | "mi" | "right" => Some(Self::Imagery),
+            "relax" | "no_clench" | "none" | "noclench" | "eeg" => Some(Self::Relax),
+            "clench" | "jaw" | "jaw_clench" => Some(Self::Clench),
+            _ => None,
+        }
+    }
+
+    /// The classifier whose class this is.
+    pub fn classifier(self) -> Classifier {
+        match self {
+            Self::Rest | Self::Imagery => Classifier::Imagery,
+            Self::Relax | Self::Clench => Classifier::Jaw,
+        }
+    }
+
+    /// Whether this is its classifier's positive class (imagery, clench).
+    pub fn is_positive(self) -> bool {
+        matches!(self, Self::Imagery | Self::Clench)
+    }
+
     /// Annotation text written to recordings (EDF+ TAL) and read back by the trainer.
     pub fn annotation(self) -> &'static str {
         match self {

@@ -2,7 +2,7 @@
 //! `auto` reports every pipeline honestly, bad choices are refused, chance is flagged, class priors.
 
 use softbci_core::decode::{
-    ClassPrior, CueLabel, DecoderConfig, IcaConfig, IcaRemoval, PipelineChoice, PipelineKind,
+    ClassPrior, CueClass, DecoderConfig, IcaConfig, IcaRemoval, PipelineChoice, PipelineKind,
     StreamingDecoder, TrainError, TrainedDecoder, pseudo_online, train, trial_features,
 };
 
@@ -22,7 +22,7 @@ fn riemann_config() -> DecoderConfig {
 #[test]
 fn paper_is_the_default_and_riemann_streams_exactly_what_it_trained_on() {
     assert_eq!(DecoderConfig::paper().pipeline, PipelineChoice::Paper);
-    let rec = synthetic(3, &alternating(12, CueLabel::Rest, CueLabel::Imagery));
+    let rec = synthetic(3, &alternating(12, CueClass::Rest, CueClass::Imagery));
     let config = riemann_config();
     let (model, report) = train(std::slice::from_ref(&rec), &config).unwrap();
     let clf = model.imagery.as_ref().unwrap();
@@ -85,7 +85,7 @@ fn paper_is_the_default_and_riemann_streams_exactly_what_it_trained_on() {
 
 #[test]
 fn auto_reports_every_pipeline_with_an_honest_nested_cv() {
-    let rec = synthetic(5, &alternating(20, CueLabel::Rest, CueLabel::Imagery));
+    let rec = synthetic(5, &alternating(20, CueClass::Rest, CueClass::Imagery));
     let config = DecoderConfig {
         pipeline: PipelineChoice::Auto,
         ..DecoderConfig::paper()
@@ -120,7 +120,7 @@ fn auto_reports_every_pipeline_with_an_honest_nested_cv() {
 
 #[test]
 fn bad_choices_are_refused_or_stated_never_silent() {
-    let rec = synthetic(6, &alternating(12, CueLabel::Rest, CueLabel::Imagery));
+    let rec = synthetic(6, &alternating(12, CueClass::Rest, CueClass::Imagery));
     // Removing every component.
     let all = DecoderConfig {
         ica: IcaConfig {
@@ -147,7 +147,7 @@ fn bad_choices_are_refused_or_stated_never_silent() {
     let err = train(std::slice::from_ref(&rec), &singular).unwrap_err();
     assert!(err.to_string().contains("riemann"), "{err}");
     // Too few trials for nested CV: the preferred pipeline without removal, and it says so.
-    let few = synthetic(7, &alternating(6, CueLabel::Rest, CueLabel::Imagery));
+    let few = synthetic(7, &alternating(6, CueClass::Rest, CueClass::Imagery));
     let mut cfg = DecoderConfig {
         pipeline: PipelineChoice::Auto,
         ..DecoderConfig::paper()
@@ -167,10 +167,10 @@ fn bad_choices_are_refused_or_stated_never_silent() {
 #[test]
 fn a_decoder_at_chance_is_flagged() {
     // Cues that mean nothing: rest-only EEG, labels alternating.
-    let mut rec = synthetic(8, &[CueLabel::Rest; 24]);
+    let mut rec = synthetic(8, &[CueClass::Rest; 24]);
     for (k, c) in rec.cues.iter_mut().enumerate() {
         if k % 2 == 1 {
-            c.label = CueLabel::Imagery;
+            c.label = CueClass::Imagery;
         }
     }
     let (_, report) = train(std::slice::from_ref(&rec), &riemann_config()).unwrap();
@@ -189,12 +189,12 @@ fn a_decoder_at_chance_is_flagged() {
 #[test]
 fn class_priors_are_balanced_by_default_stored_with_the_model_and_old_models_read_as_empirical() {
     // Twice as many rest trials as imagery trials, as in PhysioNet's runs.
-    let labels: Vec<CueLabel> = (0..36)
+    let labels: Vec<CueClass> = (0..36)
         .map(|k| {
             if k % 3 == 2 {
-                CueLabel::Imagery
+                CueClass::Imagery
             } else {
-                CueLabel::Rest
+                CueClass::Rest
             }
         })
         .collect();

@@ -3,7 +3,7 @@
 
 use proptest::prelude::*;
 use softbci_core::decode::{
-    CueLabel, DecodeError, DecoderConfig, IcaRemoval, StreamingDecoder, train, trial_features,
+    CueClass, DecodeError, DecoderConfig, IcaRemoval, StreamingDecoder, train, trial_features,
 };
 
 use super::{
@@ -14,7 +14,7 @@ use super::{
 fn streaming_matches_the_training_windows() {
     // With cues every 500 samples, the windows of one trial in seven end exactly where the
     // stream emits (trial 6 here); those must agree to the bit.
-    let rec = synthetic(3, &alternating(12, CueLabel::Rest, CueLabel::Imagery));
+    let rec = synthetic(3, &alternating(12, CueClass::Rest, CueClass::Imagery));
     let config = DecoderConfig {
         ica: softbci_core::decode::IcaConfig {
             removal: IcaRemoval::Components(vec![1]),

@@ -2,7 +2,7 @@
 //! dashboard's report, bad input named by recording, and raw channels derived and resampled.
 
 use softbci_core::decode::{
-    CueLabel, DecoderConfig, ModelError, StreamingDecoder, TrainError, TrainedDecoder,
+    CueClass, DecoderConfig, ModelError, StreamingDecoder, TrainError, TrainedDecoder,
     TrainingRecording, train,
 };
 
@@ -10,8 +10,8 @@ use super::{FIXTURE, alternating, bits, decode_chunked, imagery_config, syntheti
 
 #[test]
 fn trains_both_classifiers_with_reports() {
-    let mut labels = alternating(24, CueLabel::Rest, CueLabel::Imagery);
-    labels.extend(alternating(20, CueLabel::NoClench, CueLabel::Clench));
+    let mut labels = alternating(24, CueClass::Rest, CueClass::Imagery);
+    labels.extend(alternating(20, CueClass::Relax, CueClass::Clench));
     let rec = synthetic(1, &labels);
     let (model, report) = train(&[rec], &imagery_config()).unwrap();
     assert!(model.imagery.is_some() && model.jaw.is_some());
@@ -44,16 +44,16 @@ fn trains_both_classifiers_with_reports() {
             .task_percent
     };
     assert!(
-        erd(CueLabel::Imagery, 0) < -50.0,
+        erd(CueClass::Imagery, 0) < -50.0,
         "{}",
-        erd(CueLabel::Imagery, 0)
+        erd(CueClass::Imagery, 0)
     );
     assert!(
-        erd(CueLabel::Rest, 0).abs() < 25.0,
+        erd(CueClass::Rest, 0).abs() < 25.0,
         "{}",
-        erd(CueLabel::Rest, 0)
+        erd(CueClass::Rest, 0)
     );
-    assert!(erd(CueLabel::Imagery, 1).abs() < 25.0);
+    assert!(erd(CueClass::Imagery, 1).abs() < 25.0);
     // Both classifiers were trained with one configuration: they share one front end.
     let dec = StreamingDecoder::new(&model).unwrap();
     assert_eq!(dec.n_front_ends(), 1);
@@ -61,7 +61,7 @@ fn trains_both_classifiers_with_reports() {
 
 #[test]
 fn a_session_may_train_imagery_only() {
-    let rec = synthetic(2, &alternating(16, CueLabel::Rest, CueLabel::Imagery));
+    let rec = synthetic(2, &alternating(16, CueClass::Rest, CueClass::Imagery));
     let (model, report) = train(std::slice::from_ref(&rec), &imagery_config()).unwrap();
     assert!(model.jaw.is_none() && report.jaw.is_none());
     let mut dec = StreamingDecoder::new(&model).unwrap();
@@ -100,7 +100,7 @@ fn model_json_round_trip_is_identical() {
 
 #[test]
 fn report_serializes_for_the_dashboard() {
-    let rec = synthetic(5, &alternating(10, CueLabel::Rest, CueLabel::Imagery));
+    let rec = synthetic(5, &alternating(10, CueClass::Rest, CueClass::Imagery));
     let (_, report) = train(&[rec], &imagery_config()).unwrap();
     let v = serde_json::to_value(&report).unwrap();
     assert!(v["imagery"]["trialwise_cv"]["trial_metrics"]["balanced_accuracy"].is_f64());
@@ -119,7 +119,7 @@ fn report_serializes_for_the_dashboard() {
 
 #[test]
 fn bad_training_input_names_the_recording() {
-    let mut rec = synthetic(6, &alternating(10, CueLabel::Rest, CueLabel::Imagery));
+    let mut rec = synthetic(6, &alternating(10, CueClass::Rest, CueClass::Imagery));
     rec.name = "S9R04.edf".into();
     rec.samples[1234][1] = f64::NAN;
     let err = train(&[rec], &imagery_config()).unwrap_err();
@@ -135,10 +135,10 @@ fn bad_training_input_names_the_recording() {
     let few = synthetic(
         7,
         &[
-            CueLabel::Rest,
-            CueLabel::Imagery,
-            CueLabel::Rest,
-            CueLabel::Imagery,
+            CueClass::Rest,
+            CueClass::Imagery,
+            CueClass::Rest,
+            CueClass::Imagery,
         ],
     );
     let err = train(&[few], &imagery_config()).unwrap_err();
@@ -183,7 +183,7 @@ fn bad_training_input_names_the_recording() {
     let err = train(
         &[synthetic(
             9,
-            &alternating(10, CueLabel::Rest, CueLabel::Imagery),
+            &alternating(10, CueClass::Rest, CueClass::Imagery),
         )],
         &bad_cfg,
     )

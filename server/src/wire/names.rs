@@ -318,6 +318,12 @@ mod tests {
             ]),
             ["rest", "imagery", "relax", "clench"]
         );
+        // The trainer's classes are the cue classes; a report written before the two were one
+        // enum says `no_clench` and still reads.
+        assert_eq!(
+            serde_json::from_str::<CueClass>("\"no_clench\"").unwrap(),
+            CueClass::Relax
+        );
         assert_eq!(
             names(&[
                 QualityStatus::Unknown,

@@ -20,8 +20,8 @@ impl Candidates<'_> {
         which: Classifier,
     ) -> Result<Option<(ClassifierModel, ClassifierReport)>, TrainError> {
         let (neg, pos) = match which {
-            Classifier::Imagery => (CueLabel::Rest, CueLabel::Imagery),
-            Classifier::Jaw => (CueLabel::NoClench, CueLabel::Clench),
+            Classifier::Imagery => (CueClass::Rest, CueClass::Imagery),
+            Classifier::Jaw => (CueClass::Relax, CueClass::Clench),
         };
         let any_cue = self
             .recordings

@@ -284,7 +284,7 @@ pub enum TrainError {
     },
     /// No cue of any trainable class was usable.
     #[error(
-        "no usable cues in {recordings}: need rest/imagery or no_clench/clench cues whose epochs fit in the recording"
+        "no usable cues in {recordings}: need rest/imagery or relax/clench cues whose epochs fit in the recording"
     )]
     NoCues {
         /// Recording names.

@@ -2,55 +2,6 @@
 
 use super::*;
 
-/// What a cue asks the participant to do.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
-pub enum CueLabel {
-    /// Rest (imagery classifier, negative class).
-    Rest,
-    /// Right-hand motor imagery (imagery classifier, positive class).
-    Imagery,
-    /// Plain EEG, no clench (jaw classifier, negative class).
-    NoClench,
-    /// Jaw clench (jaw classifier, positive class).
-    Clench,
-}
-
-impl CueLabel {
-    /// Lower-case name (`rest`, `imagery`, `no_clench`, `clench`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Rest => "rest",
-            Self::Imagery => "imagery",
-            Self::NoClench => "no_clench",
-            Self::Clench => "clench",
-        }
-    }
-
-    /// Parses a class name (`rest`, `imagery`/`mi`, `no_clench`/`none`/`eeg`, `clench`/`jaw`).
-    pub fn parse(text: &str) -> Option<Self> {
-        match text.trim().to_lowercase().replace('-', "_").as_str() {
-            "rest" => Some(Self::Rest),
-            "imagery" | "mi" | "right" => Some(Self::Imagery),
-            "no_clench" | "none" | "noclench" | "eeg" => Some(Self::NoClench),
-            "clench" | "jaw" | "jaw_clench" => Some(Self::Clench),
-            _ => None,
-        }
-    }
-
-    pub(super) fn classifier(self) -> Classifier {
-        match self {
-            Self::Rest | Self::Imagery => Classifier::Imagery,
-            Self::NoClench | Self::Clench => Classifier::Jaw,
-        }
-    }
-
-    pub(super) fn is_positive(self) -> bool {
-        matches!(self, Self::Imagery | Self::Clench)
-    }
-}
-
 /// One cue event.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -58,12 +9,12 @@ pub struct Cue {
     /// Cue onset, s, on the recording's clock (see [`TrainingRecording::t0_secs`]).
     pub t_secs: f64,
     /// What was cued.
-    pub label: CueLabel,
+    pub label: CueClass,
 }
 
 impl Cue {
     /// A cue at sample index `sample` of a recording that starts at t = 0 and runs at `fs_hz`.
-    pub fn at_sample(sample: usize, fs_hz: f64, label: CueLabel) -> Self {
+    pub fn at_sample(sample: usize, fs_hz: f64, label: CueClass) -> Self {
         Self {
             t_secs: sample as f64 / fs_hz,
             label,

@@ -45,6 +45,7 @@ use crate::dsp::{
     Band, BandKind, Derivation, DspError, FeatureExtractor, FeatureKind, Frame, FrontEndConfig,
     Montage, N_CHANNELS, SosFilter, butter, iirnotch, resample_poly,
 };
+use crate::experiment::graz::CueClass;
 
 mod artifacts;
 mod classifier;
@@ -58,7 +59,7 @@ use artifacts::fit_ica;
 pub use artifacts::propose;
 use classifier::Candidates;
 pub use config::{CvConfig, DecoderConfig, EpochConfig, IcaConfig, IcaRemoval, TrainError};
-pub use input::{Cue, CueLabel, TrainingRecording};
+pub use input::{Cue, TrainingRecording};
 pub use report::{ClassifierReport, ErdsCurve, IcaReport, RecordingSummary, TrainingReport};
 pub use select::pipeline_front_end;
 use select::{Variant, plan_variants, select};

@@ -45,7 +45,7 @@ pub struct IcaReport {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ErdsCurve {
     /// Cue class.
-    pub class: CueLabel,
+    pub class: CueClass,
     /// Derivation index.
     pub channel: usize,
     /// Derivation name (when the config names them).
@@ -61,9 +61,9 @@ pub struct ErdsCurve {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ClassifierReport {
     /// Negative class name.
-    pub negative: CueLabel,
+    pub negative: CueClass,
     /// Positive class name.
-    pub positive: CueLabel,
+    pub positive: CueClass,
     /// Usable trials of the negative class.
     pub n_negative_trials: usize,
     /// Usable trials of the positive class.

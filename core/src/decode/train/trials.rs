@@ -7,7 +7,7 @@ use super::*;
 pub(super) struct Trial {
     /// Index of the cue in the recording.
     pub(super) cue: usize,
-    pub(super) label: CueLabel,
+    pub(super) label: CueClass,
     pub(super) t_cue_secs: f64,
     /// Exclusive end sample (front-end output index) of each window.
     pub(super) window_ends: Vec<usize>,
@@ -18,7 +18,7 @@ pub(super) struct Trial {
 /// Windows and traces of one recording.
 pub(super) struct Extracted {
     pub(super) features: Vec<Vec<Vec<f64>>>,
-    pub(super) labels: Vec<CueLabel>,
+    pub(super) labels: Vec<CueClass>,
     /// Per trial, per band, per channel: the ERD/ERS power trace.
     pub(super) traces: Vec<Option<Vec<[Vec<f64>; N_CHANNELS]>>>,
 }
@@ -48,7 +48,7 @@ pub(super) fn window_set(extracted: &[Extracted], which: Classifier) -> WindowSe
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TrialFeatures {
     /// Cue class.
-    pub label: CueLabel,
+    pub label: CueClass,
     /// Cue time, s (recording clock).
     pub t_cue_secs: f64,
     /// Exclusive end sample of each window in the recording (front-end output index).
@@ -278,10 +278,10 @@ pub(super) fn erds_curves(
     }
     let mut curves = Vec::new();
     for class in [
-        CueLabel::Rest,
-        CueLabel::Imagery,
-        CueLabel::NoClench,
-        CueLabel::Clench,
+        CueClass::Rest,
+        CueClass::Imagery,
+        CueClass::Relax,
+        CueClass::Clench,
     ] {
         for (b, band) in fe_cfg.bands.iter().enumerate() {
             for ch in 0..N_CHANNELS {

@@ -17,7 +17,7 @@ pub fn simulated_calibration(
     config: crate::experiment::graz::GrazConfig,
     seed: u64,
 ) -> Result<(crate::decode::TrainingRecording, f64), SimError> {
-    use crate::decode::{Cue, CueLabel, TrainingRecording};
+    use crate::decode::{Cue, TrainingRecording};
     use crate::engine::{Command, MarkerKind};
     use crate::experiment::graz::GrazEvent;
     if world.config.level != ParticipantLevel::Signal {
@@ -51,12 +51,7 @@ pub fn simulated_calibration(
                     event: GrazEvent::Cue { class, .. },
                 } => Some(Cue {
                     t_secs: m.t_secs,
-                    label: match class {
-                        CueClass::Rest => CueLabel::Rest,
-                        CueClass::Imagery => CueLabel::Imagery,
-                        CueClass::Relax => CueLabel::NoClench,
-                        CueClass::Clench => CueLabel::Clench,
-                    },
+                    label: class,
                 }),
                 _ => None,
             },

@@ -14,7 +14,7 @@ pub fn synthetic_jaw_calibration(
     clench_secs: f64,
     seed: u64,
 ) -> crate::decode::TrainingRecording {
-    use crate::decode::{Cue, CueLabel};
+    use crate::decode::{Cue, CueClass};
     let fs = config.fs_hz;
     let per_trial = ((trial_secs * fs).round() as usize).max(1);
     let burst = (clench_secs * fs).round() as usize;
@@ -39,9 +39,9 @@ pub fn synthetic_jaw_calibration(
         cues.push(Cue {
             t_secs: rec.t0_secs + ((t + 1) * per_trial) as f64 / fs,
             label: if *clench {
-                CueLabel::Clench
+                CueClass::Clench
             } else {
-                CueLabel::NoClench
+                CueClass::Relax
             },
         });
     }
