@@ -94,8 +94,8 @@ fn setpoint_steps(args: &ExperimentArgs) -> anyhow::Result<(String, Vec<Setpoint
 /// The participant for `model` with the command-line overrides.
 fn participant(args: &ExperimentArgs) -> anyhow::Result<LabelParticipantConfig> {
     let mut p = match args.model {
-        Model::Training => LabelParticipantConfig::default(),
-        Model::Fitted => LabelParticipantConfig::paper_fit(),
+        ParticipantPreset::Training => LabelParticipantConfig::default(),
+        ParticipantPreset::Fitted => LabelParticipantConfig::paper_fit(),
     };
     let frac = |name: &str, v: f64, lo: f64, hi: f64| {
         if v.is_finite() && (lo..=hi).contains(&v) {
@@ -141,7 +141,7 @@ fn participant(args: &ExperimentArgs) -> anyhow::Result<LabelParticipantConfig> 
 ///
 /// # Errors
 /// If an option is out of range.
-pub fn build(args: &ExperimentArgs) -> anyhow::Result<(RunConfig, Settings)> {
+pub fn build(args: &ExperimentArgs) -> anyhow::Result<(RunConfig, RunSettings)> {
     let level = match args.participant {
         ParticipantArg::Label => ParticipantLevel::Label,
         ParticipantArg::Signal => ParticipantLevel::Signal,
@@ -204,7 +204,7 @@ pub fn build(args: &ExperimentArgs) -> anyhow::Result<(RunConfig, Settings)> {
     } else {
         None
     };
-    let settings = Settings {
+    let settings = RunSettings {
         kind: cfg.task.name().to_string(),
         participant: level,
         model: args.model,
@@ -433,7 +433,7 @@ fn misalignment(template: &RunConfig) -> anyhow::Result<Vec<MisalignmentSweep>> 
 /// On an I/O or drawing error.
 pub fn write_outputs(
     dir: &Path,
-    settings: &Settings,
+    settings: &RunSettings,
     seeds: &[u64],
     results: &[RunResult],
     sweeps: &[MisalignmentSweep],

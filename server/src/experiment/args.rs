@@ -44,7 +44,7 @@ pub enum Speed {
 /// Participant parameter preset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Model {
+pub enum ParticipantPreset {
     /// The paper's training criteria: 75 % imagery, 85 % jaw, independent errors.
     Training,
     /// Fitted to the paper's success rate and mean response time (`docs/results.md`).
@@ -109,7 +109,7 @@ pub struct ExperimentArgs {
     pub out: PathBuf,
     /// Participant parameter preset (overridden field by field by the options below).
     #[arg(long, value_enum, default_value = "training")]
-    pub model: Model,
+    pub model: ParticipantPreset,
     /// Online imagery-vs-rest accuracy (label level).
     #[arg(long, value_name = "P")]
     pub imagery_accuracy: Option<f64>,

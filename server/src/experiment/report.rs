@@ -34,13 +34,13 @@ pub const PAPER: PaperFigures = PaperFigures {
 
 /// How the run was configured (written into the reports).
 #[derive(Debug, Clone, Serialize)]
-pub struct Settings {
+pub struct RunSettings {
     /// `setpoint`, `privileged` or `adl`.
     pub kind: String,
     /// `label`, `signal` or `none`.
     pub participant: ParticipantLevel,
     /// Parameter preset.
-    pub model: Model,
+    pub model: ParticipantPreset,
     /// Label-level participant (label level).
     pub label: Option<LabelParticipantConfig>,
     /// Intent policy in force.
@@ -76,8 +76,8 @@ pub struct Settings {
 pub struct SingleReport {
     /// Format tag.
     pub schema: &'static str,
-    /// Settings.
-    pub settings: Settings,
+    /// How the run was configured.
+    pub settings: RunSettings,
     /// Seed.
     pub seed: u64,
     /// Fraction of steps reached (setpoint runs).
@@ -234,8 +234,8 @@ pub struct RunLine {
 pub struct AggregateReport {
     /// Format tag.
     pub schema: &'static str,
-    /// Settings (the seed varies).
-    pub settings: Settings,
+    /// How the runs were configured (the seed varies).
+    pub settings: RunSettings,
     /// Seeds run.
     pub seeds: Vec<u64>,
     /// Mean over seeds of the success rate.
@@ -262,7 +262,7 @@ pub fn run_metrics(r: &RunResult) -> RunMetrics {
 }
 
 pub(super) fn single(
-    settings: &Settings,
+    settings: &RunSettings,
     r: &RunResult,
     sweeps: &[MisalignmentSweep],
 ) -> SingleReport {
@@ -289,7 +289,7 @@ pub(super) fn single(
 }
 
 pub(super) fn aggregate(
-    settings: &Settings,
+    settings: &RunSettings,
     seeds: &[u64],
     results: &[RunResult],
     sweeps: &[MisalignmentSweep],

@@ -56,7 +56,7 @@ pub(super) fn play_md(p: &PlayStats) -> String {
     t
 }
 
-pub(super) fn settings_md(s: &Settings) -> String {
+pub(super) fn settings_md(s: &RunSettings) -> String {
     let mut t = String::new();
     let p = &s.policy;
     let _ = writeln!(
@@ -508,7 +508,7 @@ pub(super) fn summary_aggregate(r: &AggregateReport) -> String {
     t
 }
 
-pub(super) fn headline(settings: &Settings, results: &[RunResult]) -> String {
+pub(super) fn headline(settings: &RunSettings, results: &[RunResult]) -> String {
     let sr = Stat::of(
         results
             .iter()
