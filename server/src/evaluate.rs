@@ -158,25 +158,14 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
-
-    #[derive(Parser)]
-    struct Cli {
-        #[command(flatten)]
-        args: EvaluateArgs,
-    }
+    use crate::test_kit::{parse_args, shared_dir};
 
     fn args(extra: &[&str]) -> EvaluateArgs {
-        let mut v = vec!["evaluate"];
-        v.extend_from_slice(extra);
-        Cli::try_parse_from(v).unwrap().args
+        parse_args(std::iter::once(&"evaluate").chain(extra))
     }
 
     fn s001() -> PathBuf {
-        std::env::var_os("SOFTBCI_SHARED_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"))
-            .join("data/eeg/physionet-eegmmidb/S001")
+        shared_dir().join("data/eeg/physionet-eegmmidb/S001")
     }
 
     #[test]

@@ -509,16 +509,9 @@ pub fn goal_in_workspace(task: &AdlTask) -> anyhow::Result<bool> {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
-    use clap::Parser;
-
-    #[derive(Debug, Parser)]
-    struct Cli {
-        #[command(flatten)]
-        args: ExperimentArgs,
-    }
 
     fn args(line: &str) -> ExperimentArgs {
-        Cli::parse_from(std::iter::once("experiment").chain(line.split_whitespace())).args
+        crate::test_kit::parse_args(std::iter::once("experiment").chain(line.split_whitespace()))
     }
 
     #[test]

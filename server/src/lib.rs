@@ -23,6 +23,8 @@ pub mod report;
 pub mod sources;
 pub mod startup;
 pub mod study;
+#[cfg(test)]
+mod test_kit;
 pub mod token;
 pub mod training;
 pub mod wire;

@@ -393,23 +393,14 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
-
-    #[derive(Parser)]
-    struct Cli {
-        #[command(flatten)]
-        args: ExperimentArgs,
-    }
+    use crate::test_kit::{parse_args, shared_dir};
 
     fn args(line: &str) -> ExperimentArgs {
-        Cli::try_parse_from(line.split_whitespace()).unwrap().args
+        parse_args(line.split_whitespace())
     }
 
     fn robot_data() -> PathBuf {
-        std::env::var_os("SOFTBCI_SHARED_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"))
-            .join("data/robot")
+        shared_dir().join("data/robot")
     }
 
     #[test]
