@@ -282,7 +282,7 @@ pub fn build(dir: &Path, active: Option<&str>) -> Result<Built, ReportError> {
         calibration: None,
     };
     let mut series = Series::default();
-    if manifest.kind.is_control() {
+    if !manifest.kind.is_calibration() {
         let (section, s) = control(&manifest, &journal);
         if manifest.kind == SessionKind::AdlTask && section.metrics.adl.is_none() {
             report.notes.push(

@@ -86,14 +86,6 @@ pub enum SessionKind {
     AdlTask,
 }
 
-impl SessionKind {
-    /// Whether the session steers the robot (its report is a control report), not a
-    /// calibration.
-    pub fn is_control(self) -> bool {
-        !matches!(self, Self::ImageryCalibration | Self::JawCalibration)
-    }
-}
-
 impl Closed for SessionKind {
     const WHAT: &'static str = "session kind";
     const ALL: &'static [Self] = &[
