@@ -110,7 +110,7 @@ pub struct EvaluationOutput {
     /// The pipeline of the headline figures.
     pub pipeline: PipelineChoice,
     /// Mean balanced accuracy per pipeline (and `auto`), over `subjects`.
-    pub mean_balanced_accuracy_by_pipeline: Vec<(String, f64)>,
+    pub mean_balanced_accuracy_by_pipeline: Vec<(PipelineChoice, f64)>,
 }
 
 /// Runs the evaluation: progress bar on stderr, table on stdout, optional JSON.

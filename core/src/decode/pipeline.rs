@@ -118,6 +118,17 @@ impl PipelineChoice {
     }
 }
 
+impl From<PipelineKind> for PipelineChoice {
+    /// Always that pipeline.
+    fn from(kind: PipelineKind) -> Self {
+        match kind {
+            PipelineKind::Paper => Self::Paper,
+            PipelineKind::Shrinkage => Self::Shrinkage,
+            PipelineKind::Riemann => Self::Riemann,
+        }
+    }
+}
+
 /// The shrinkage pipeline's default filter bank, Hz (chosen on the development set S001 +
 /// S007–S014 among the banks docs/performance.md lists).
 pub const DEFAULT_WIDE_BANDS: [(f64, f64); 7] = [

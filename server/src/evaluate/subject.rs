@@ -198,7 +198,7 @@ pub fn evaluate(
         subjects.extend(rows);
     }
     let n = subjects.len().max(1) as f64;
-    let mut by_pipeline: Vec<(String, f64)> = PipelineKind::ALL
+    let mut by_pipeline: Vec<(PipelineChoice, f64)> = PipelineKind::ALL
         .iter()
         .map(|p| {
             let sum: f64 = subjects
@@ -206,11 +206,11 @@ pub fn evaluate(
                 .filter_map(|s| s.pipelines.iter().find(|r| r.pipeline == *p))
                 .map(|r| r.cv.balanced_accuracy)
                 .sum();
-            (p.name().to_string(), sum / n)
+            (PipelineChoice::from(*p), sum / n)
         })
         .collect();
     by_pipeline.push((
-        "auto".into(),
+        PipelineChoice::Auto,
         subjects
             .iter()
             .map(|s| s.auto_balanced_accuracy)

@@ -1,6 +1,6 @@
 //! The text table of `softbci evaluate`.
 
-use softbci_core::decode::PipelineKind;
+use softbci_core::decode::{PipelineChoice, PipelineKind};
 
 use super::{AcrossRuns, EvaluationOutput, SubjectResult};
 
@@ -74,10 +74,10 @@ pub fn table(out: &EvaluationOutput) -> String {
             ica
         );
     }
-    let mean = |name: &str| {
+    let mean = |name: PipelineChoice| {
         out.mean_balanced_accuracy_by_pipeline
             .iter()
-            .find(|(n, _)| n == name)
+            .find(|(n, _)| *n == name)
             .map_or_else(|| "–".into(), |(_, v)| format!("{v:.3} "))
     };
     s += &format!(
@@ -86,10 +86,10 @@ pub fn table(out: &EvaluationOutput) -> String {
         "",
         "",
         "",
-        mean("paper"),
-        mean("shrinkage"),
-        mean("riemann"),
-        mean("auto"),
+        mean(PipelineChoice::Paper),
+        mean(PipelineChoice::Shrinkage),
+        mean(PipelineChoice::Riemann),
+        mean(PipelineChoice::Auto),
         "",
         "",
         out.mean_accuracy,
