@@ -11,9 +11,7 @@ impl Engine {
     ) -> Result<(), EngineError> {
         match cmd {
             Command::SetGains(g) => {
-                self.set_gains(g);
-                self.transition = None;
-                self.presets.set_active(self.presets.matching(&g));
+                self.set_gains_at_once(g);
                 self.base_gains = g;
                 out.push(marker(t, MarkerKind::GainsChanged));
             }

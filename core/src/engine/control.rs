@@ -126,6 +126,14 @@ impl Engine {
         self.integral_m = (inv * (before * o)).map(|v| v.clamp(-bound, bound));
     }
 
+    /// Puts `g` in force at once (no transition): any transition in progress is dropped and the
+    /// preset bank marks the preset `g` is, if any.
+    pub(super) fn set_gains_at_once(&mut self, g: ImpedanceGains) {
+        self.set_gains(g);
+        self.transition = None;
+        self.presets.set_active(self.presets.matching(&g));
+    }
+
     pub(super) fn tick(&mut self, t: f64, out: &mut Vec<Output>) {
         self.counters.ticks += 1;
         self.last_tick_t = Some(t);

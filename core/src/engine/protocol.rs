@@ -120,9 +120,7 @@ impl Engine {
                 let restore = self
                     .transition
                     .map_or(*self.controller.gains(), |tr| *tr.target());
-                self.set_gains(gains);
-                self.transition = None;
-                self.presets.set_active(self.presets.matching(&gains));
+                self.set_gains_at_once(gains);
                 self.goal_m = Some(target_m);
                 Running::Adl {
                     restore,
@@ -199,9 +197,7 @@ impl Engine {
             return;
         };
         if let Running::Adl { restore, .. } = &p.running {
-            self.set_gains(*restore);
-            self.transition = None;
-            self.presets.set_active(self.presets.matching(restore));
+            self.set_gains_at_once(*restore);
         }
         if let Running::Setpoint { run, .. } = &p.running {
             self.finished_setpoint = Some(run.report());
