@@ -196,12 +196,8 @@ pub fn train(root: &Path, req: &TrainRequest) -> Result<Trained, TrainingError> 
             config.front_end.notch_hz = None;
             "mains notch: off (operator)".into()
         }
-        Mains::Hz50 | Mains::Hz60 => {
-            let hz = if req.mains == Some(Mains::Hz50) {
-                50.0
-            } else {
-                60.0
-            };
+        fixed @ (Mains::Hz50 | Mains::Hz60) => {
+            let hz = if fixed == Mains::Hz50 { 50.0 } else { 60.0 };
             config.front_end.notch_hz = Some(hz);
             format!("mains notch: {hz} Hz (operator)")
         }

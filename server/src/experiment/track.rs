@@ -176,7 +176,7 @@ pub struct TrackReport {
     pub gains: Option<GainsArg>,
     /// Control rate (attractor mode) or mean row rate (actuation), Hz.
     pub rate_hz: f64,
-    /// First and last sample time, s.
+    /// First sample time, s.
     pub t_start_secs: f64,
     /// Last sample time, s.
     pub t_end_secs: f64,
@@ -219,16 +219,15 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             let (samples, rms) =
                 follow_attractor(&curves, &mut plant, params, args.gains.gains()?, rate)
                     .with_context(|| path.display().to_string())?;
+            let measured = match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
+                (Some(x), Some(y)) if !x.is_empty() && !y.is_empty() => Some((x, y)),
+                _ => None,
+            };
             let measured_m = samples
                 .iter()
-                .map(
-                    |s| match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
-                        (Some(x), Some(y)) if !x.is_empty() && !y.is_empty() => {
-                            Some([interpolate(x, s.t_secs), interpolate(y, s.t_secs)])
-                        }
-                        _ => None,
-                    },
-                )
+                .map(|s| {
+                    measured.map(|(x, y)| [interpolate(x, s.t_secs), interpolate(y, s.t_secs)])
+                })
                 .collect();
             let tail = &samples[samples.len() * 9 / 10..];
             let final_err = tail
