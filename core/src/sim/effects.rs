@@ -24,7 +24,7 @@ use super::plant::{ExternalForce, NoForce, Plant, PlantConfig};
 use super::servo::{Backlash, BacklashConfig, Servo, ServoConfig};
 use crate::control::{ControlInput, ImpedanceController};
 use crate::estimate::SavGolDerivative;
-use crate::model::{HsaParams, Pose, Vec2, Vec3};
+use crate::model::{HsaModel, HsaParams, ModelNumerics, Pose, Vec2, Vec3};
 
 /// An effect's setting is out of its physical range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -345,10 +345,12 @@ pub fn replay_actuation(
 ///
 /// What the controller sees: without motion capture, the exact state mapped into its own model
 /// (the strain is physical, so `q_ctrl = q_plant + ξ_eq,plant − ξ_eq,ctrl`, `q̇` the same, the
-/// pose the true one); with motion capture, the newest delivered pose, `q` by the controller
-/// model's inverse kinematics and `q̇` by the paper's causal Savitzky–Golay derivative (20
-/// samples, order 3) over the delivered frames (zero until the window fills; rest before the
-/// first frame).
+/// pose the true one); with motion capture, the newest delivered pose, `q` by the inverse
+/// kinematics of the controller's parameters and `q̇` by the paper's causal Savitzky–Golay
+/// derivative (20 samples, order 3) over the delivered frames (zero until the window fills; rest
+/// before the first frame). The inverse kinematics is exact, as the Engine's for a live pose: the
+/// controller's own ε-snapped numerics (ε = 0.1 added to the bending angle) would put a bent
+/// robot's κ off by 1.7 1/m.
 ///
 /// # Errors
 /// The controller's or the plant's errors.
@@ -367,6 +369,7 @@ pub fn track_attractor(
     let dt = 1.0 / control_rate_hz;
     let n = (duration_secs / dt).floor() as usize;
     let ctrl_model = controller.model();
+    let ik_model = HsaModel::new(ctrl_model.params().clone(), ModelNumerics::EXACT)?;
     let xi_shift = plant.plant().model().xi_eq() - ctrl_model.xi_eq();
     let mut savgol =
         SavGolDerivative::<3>::paper().map_err(|_| SimError::BadConfig { field: "savgol" })?;
@@ -386,23 +389,23 @@ pub fn track_attractor(
                 (q, st.q_dot, x, plant.plant().ee_velocity())
             }
             (true, None) => {
-                let q = ctrl_model.ik_ee(&ctrl_model.fk_ee(&Vec3::zeros()))?;
+                let q = Vec3::zeros();
                 (
                     q,
                     Vec3::zeros(),
-                    ctrl_model.fk_ee(&q).to_vector(),
+                    ik_model.fk_ee(&q).to_vector(),
                     Vec3::zeros(),
                 )
             }
             (true, Some(f)) => {
-                let q = ctrl_model.ik_ee(&f.pose)?;
+                let q = ik_model.ik_ee(&f.pose)?;
                 if f.t_capture_secs > last_frame_t {
                     last_frame_t = f.t_capture_secs;
                     if let Ok(Some(d)) = savgol.push(f.t_capture_secs, &q) {
                         q_dot_meas = d;
                     }
                 }
-                let v = ctrl_model.ee_velocity(&q, &q_dot_meas);
+                let v = ik_model.ee_velocity(&q, &q_dot_meas);
                 (q, q_dot_meas, f.pose.to_vector(), v)
             }
         };
@@ -542,6 +545,32 @@ mod tests {
         assert_eq!(a.len(), 151);
         let last = a.last().unwrap();
         assert!(last.ee.x_m.is_finite() && last.measured.is_some());
+    }
+
+    #[test]
+    fn noise_free_motion_capture_settles_where_the_exact_state_does_on_a_bent_robot() {
+        // The pose → q inverse must be exact: with the controller's ε = 0.1 bending snap the
+        // same loop settled 10–17 mm to the side of a bent setpoint.
+        let ctrl = ImpedanceController::new(
+            nominal(),
+            ImpedanceGains::paper_bci(),
+            crate::control::ControllerConfig::REFERENCE,
+        )
+        .unwrap();
+        let target = |_: f64| Vec2::new(0.015, 0.122);
+        let settle = |effects: &PlantEffects| {
+            let mut p = EffectPlant::new(&nominal(), PlantConfig::FAST, effects).unwrap();
+            let run = track_attractor(&mut p, &ctrl, &target, 4.0, 50.0).unwrap();
+            run.last().unwrap().ee
+        };
+        let exact = settle(&PlantEffects::default());
+        let captured = settle(&PlantEffects {
+            mocap: Some(MocapConfig::default()),
+            ..PlantEffects::default()
+        });
+        assert!(exact.x_m > 0.01, "the setpoint bends the robot: {exact:?}");
+        let d = (exact.x_m - captured.x_m).hypot(exact.y_m - captured.y_m);
+        assert!(d < 5e-5, "{d} m apart: {exact:?} vs {captured:?}");
     }
 
     #[test]
