@@ -24,7 +24,7 @@ use super::plant::{ExternalForce, NoForce, Plant, PlantConfig};
 use super::servo::{Backlash, BacklashConfig, Servo, ServoConfig};
 use crate::control::{ControlInput, ImpedanceController};
 use crate::estimate::SavGolDerivative;
-use crate::model::{HsaModel, HsaParams, ModelNumerics, Pose, Vec2, Vec3};
+use crate::model::{HsaModel, HsaParams, Mat2, ModelNumerics, Pose, Vec2, Vec3};
 
 /// An effect's setting is out of its physical range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -361,6 +361,30 @@ pub fn track_attractor(
     duration_secs: f64,
     control_rate_hz: f64,
 ) -> Result<Vec<TrackSample>, SimError> {
+    track_attractor_from(
+        plant,
+        controller,
+        attractor_m,
+        duration_secs,
+        control_rate_hz,
+        Vec2::zeros(),
+    )
+}
+
+/// [`track_attractor`] with the controller's last twist command `phi0_rad` (its warm start) for
+/// a plant that is not at rest, as after [`settle_at`]. The attractor is read at the run's own
+/// time `k / control_rate_hz` from 0; sample times are the plant's clock.
+///
+/// # Errors
+/// The controller's or the plant's errors.
+pub fn track_attractor_from(
+    plant: &mut EffectPlant,
+    controller: &ImpedanceController,
+    attractor_m: &dyn Fn(f64) -> Vec2,
+    duration_secs: f64,
+    control_rate_hz: f64,
+    phi0_rad: Vec2,
+) -> Result<Vec<TrackSample>, SimError> {
     if !(control_rate_hz.is_finite() && control_rate_hz > 0.0) {
         return Err(SimError::BadConfig {
             field: "control_rate_hz",
@@ -375,7 +399,7 @@ pub fn track_attractor(
         SavGolDerivative::<3>::paper().map_err(|_| SimError::BadConfig { field: "savgol" })?;
     let mut last_frame_t = f64::NEG_INFINITY;
     let mut q_dot_meas = Vec3::zeros();
-    let mut phi = Vec2::zeros();
+    let mut phi = phi0_rad;
     let mut out = Vec::with_capacity(n + 1);
     for k in 0..=n {
         let t = k as f64 * dt;
@@ -424,6 +448,61 @@ pub fn track_attractor(
         }
     }
     Ok(out)
+}
+
+/// The twist at which `plant`'s robot (its parameters, not its servo or play) rests with the end
+/// effector nearest `position_m`, within `[0, φ_max]`: a projected Gauss–Newton on the static
+/// equilibrium (finite-difference Jacobian, at most 30 iterations); returns the twist and the
+/// remaining distance, m.
+///
+/// # Errors
+/// A static solve that fails.
+pub fn twist_for_position(plant: &EffectPlant, position_m: Vec2) -> Result<(Vec2, f64), SimError> {
+    let p = plant.plant();
+    let hi = Vec2::from(p.model().params().phi_max_rad);
+    let at = |phi: &Vec2| -> Result<Vec2, SimError> { Ok(p.steady_state(phi)?.pose.position()) };
+    let mut phi = hi * 0.5;
+    let mut r = position_m - at(&phi)?;
+    for _ in 0..30 {
+        let h = 1e-4;
+        let mut j = Mat2::zeros();
+        for c in 0..2 {
+            let mut d = phi;
+            d[c] += h;
+            j.set_column(c, &((at(&d)? - at(&phi)?) / h));
+        }
+        // Levenberg-damped step, then projected onto the box.
+        let a = j.transpose() * j + Mat2::identity() * 1e-9;
+        let Some(step) = a.try_inverse().map(|ai| ai * j.transpose() * r) else {
+            break;
+        };
+        let next = (phi + step).zip_map(&hi, |v, m| v.clamp(0.0, m));
+        let r_next = position_m - at(&next)?;
+        if r_next.norm() >= r.norm() - 1e-12 {
+            break;
+        }
+        phi = next;
+        r = r_next;
+        if r.norm() < 1e-7 {
+            break;
+        }
+    }
+    Ok((phi, r.norm()))
+}
+
+/// Brings `plant` from rest to rest at the twist `phi_rad`, holding the command for `secs`
+/// (through its servo, play and dead time, in 20 ms steps): the start of a logged run that did
+/// not begin at rest.
+///
+/// # Errors
+/// The plant's errors.
+pub fn settle_at(plant: &mut EffectPlant, phi_rad: &Vec2, secs: f64) -> Result<(), SimError> {
+    let dt = 0.02;
+    let n = (secs / dt).ceil() as usize;
+    for _ in 0..n {
+        plant.step(phi_rad, dt)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -571,6 +650,45 @@ mod tests {
         assert!(exact.x_m > 0.01, "the setpoint bends the robot: {exact:?}");
         let d = (exact.x_m - captured.x_m).hypot(exact.y_m - captured.y_m);
         assert!(d < 5e-5, "{d} m apart: {exact:?} vs {captured:?}");
+    }
+
+    #[test]
+    fn the_twist_for_a_reachable_position_is_found_and_the_servo_settles_the_plant_there() {
+        let effects = PlantEffects {
+            servo: Some(ServoConfig {
+                dead_time_secs: 0.15,
+                max_speed_rad_per_s: Some(6.0),
+                ..ServoConfig::default()
+            }),
+            mismatch: Some(ParamMismatch {
+                stiffness_scale: [0.9; 2],
+                sigma_sh_eq_offset: [-0.02; 2],
+                ..ParamMismatch::default()
+            }),
+            ..PlantEffects::default()
+        };
+        let mut p = EffectPlant::new(&nominal(), PlantConfig::FAST, &effects).unwrap();
+        let truth = Vec2::new(2.2, 0.9);
+        let goal = p.plant().steady_state(&truth).unwrap().pose.position();
+        let (phi, miss) = twist_for_position(&p, goal).unwrap();
+        assert!(
+            (phi - truth).abs().max() < 1e-4 && miss < 1e-6,
+            "{phi} {miss}"
+        );
+        settle_at(&mut p, &phi, 5.0).unwrap();
+        let at = p.plant().ee_pose().position();
+        assert!((at - goal).norm() < 2e-5, "{at} vs {goal}");
+        // A point above the untwisted robot is out of reach: the box keeps φ = 0, the miss is
+        // the distance from the rest pose.
+        let rest = p
+            .plant()
+            .steady_state(&Vec2::zeros())
+            .unwrap()
+            .pose
+            .position();
+        let (phi, miss) = twist_for_position(&p, rest - Vec2::new(0.0, 0.01)).unwrap();
+        assert!(phi.abs().max() < 1e-3, "{phi}");
+        assert!((miss - 0.01).abs() < 1e-3, "{miss}");
     }
 
     #[test]

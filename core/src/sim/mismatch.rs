@@ -24,6 +24,11 @@ pub struct ParamMismatch {
     /// `C_S_b`, `C_S_sh`, `C_S_a`): a stiffer or softer rod pair.
     #[cfg_attr(feature = "serde", serde(default = "ones"))]
     pub stiffness_scale: [f64; 2],
+    /// Factor on the change of stiffness with twist of each rod (`C_S_b`, `C_S_sh`, `C_S_a`),
+    /// on top of `stiffness_scale`: how much more (> 1) or less the rods stiffen as they twist.
+    /// Leaves the robot at φ = 0 untouched.
+    #[cfg_attr(feature = "serde", serde(default = "ones"))]
+    pub twist_stiffness_scale: [f64; 2],
     /// Factor on the twist–elongation coupling `C_varepsilon` of each rod.
     #[cfg_attr(feature = "serde", serde(default = "ones"))]
     pub elongation_scale: [f64; 2],
@@ -45,6 +50,7 @@ impl Default for ParamMismatch {
     fn default() -> Self {
         Self {
             stiffness_scale: ones(),
+            twist_stiffness_scale: ones(),
             elongation_scale: ones(),
             kappa_b_eq_offset_per_m: [0.0; 2],
             sigma_sh_eq_offset: [0.0; 2],
@@ -67,8 +73,12 @@ impl ParamMismatch {
     pub fn validate(&self) -> Result<(), EffectsError> {
         let bad =
             |key: &'static str, problem: &'static str| Err(EffectsError::Invalid { key, problem });
-        let scales: [(&'static str, &[f64]); 3] = [
+        let scales: [(&'static str, &[f64]); 4] = [
             ("mismatch.stiffness_scale", &self.stiffness_scale),
+            (
+                "mismatch.twist_stiffness_scale",
+                &self.twist_stiffness_scale,
+            ),
             ("mismatch.elongation_scale", &self.elongation_scale),
             (
                 "mismatch.mass_scale",
@@ -110,9 +120,10 @@ impl ParamMismatch {
             p.s_sh_hat[j] *= s;
             p.s_a_hat[j] *= s;
             p.s_b_sh[j] *= s;
-            p.c_s_b[j] *= s;
-            p.c_s_sh[j] *= s;
-            p.c_s_a[j] *= s;
+            let st = s * self.twist_stiffness_scale[j];
+            p.c_s_b[j] *= st;
+            p.c_s_sh[j] *= st;
+            p.c_s_a[j] *= st;
             p.c_varepsilon[j] *= self.elongation_scale[j];
             p.kappa_b_eq[j] += self.kappa_b_eq_offset_per_m[j];
             p.sigma_sh_eq[j] += self.sigma_sh_eq_offset[j];
@@ -185,6 +196,40 @@ mod tests {
     }
 
     #[test]
+    fn less_twist_stiffening_leaves_the_untwisted_robot_alone_and_sags_more_when_twisted() {
+        let nominal = HsaParams::default();
+        let m = ParamMismatch {
+            stiffness_scale: [1.1, 1.1],
+            twist_stiffness_scale: [0.5, 0.5],
+            ..ParamMismatch::default()
+        };
+        let p = m.apply(&nominal);
+        // Base stiffness scaled once, its change with twist by both factors.
+        assert_eq!(p.s_a_hat[0], nominal.s_a_hat[0] * 1.1);
+        assert!((p.c_s_a[1] / nominal.c_s_a[1] - 0.55).abs() < 1e-15);
+        assert!((p.c_s_b[0] / nominal.c_s_b[0] - 0.55).abs() < 1e-15);
+        // At φ = 0 the twist-stiffening factor changes nothing.
+        let stiff_only = ParamMismatch {
+            stiffness_scale: [1.1, 1.1],
+            ..ParamMismatch::default()
+        }
+        .apply(&nominal);
+        let (q_a, _) = equilibrium(&p, Vec2::zeros());
+        let (q_b, _) = equilibrium(&stiff_only, Vec2::zeros());
+        assert!((q_a - q_b).abs().max() < 1e-12, "{q_a} vs {q_b}");
+        // Twisted, the axial stiffness grows less, so gravity stretches the rods further.
+        let phi = Vec2::new(3.0, 3.0);
+        let (q_a, _) = equilibrium(&p, phi);
+        let (q_b, _) = equilibrium(&stiff_only, phi);
+        assert!(
+            q_a[2] > q_b[2] + 1e-5,
+            "axial strain {} vs {}",
+            q_a[2],
+            q_b[2]
+        );
+    }
+
+    #[test]
     fn validation_names_the_key() {
         let m = ParamMismatch {
             stiffness_scale: [1.0, 0.0],
@@ -194,6 +239,17 @@ mod tests {
             m.validate(),
             Err(EffectsError::Invalid {
                 key: "mismatch.stiffness_scale",
+                ..
+            })
+        ));
+        let m = ParamMismatch {
+            twist_stiffness_scale: [1.0, -0.5],
+            ..ParamMismatch::default()
+        };
+        assert!(matches!(
+            m.validate(),
+            Err(EffectsError::Invalid {
+                key: "mismatch.twist_stiffness_scale",
                 ..
             })
         ));

@@ -20,7 +20,8 @@ use softbci_core::sim::servo::{BacklashConfig, DYNAMIXEL_TICKS_PER_REV, ServoCon
 use super::ExperimentArgs;
 use super::robot_data::{LongCurves, TidyRun};
 
-/// A fitted parameter: name (as in the plant file), lower and upper bound, start.
+/// A fittable parameter: its plant-file key (`[j]` for one rod, none for both alike), bounds and
+/// start.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Bound {
     /// Plant-file key.
@@ -33,78 +34,127 @@ pub struct Bound {
     pub start: f64,
 }
 
-/// The fitted parameters and their bounds.
-pub const BOUNDS: [Bound; N_FITTED] = [
-    Bound {
-        key: "servo.dead_time_secs",
-        lo: 0.0,
-        hi: 0.3,
-        start: 0.0,
-    },
-    Bound {
-        key: "servo.max_speed_rad_per_s",
-        lo: 2.0,
-        hi: 40.0,
-        start: 40.0,
-    },
-    Bound {
-        key: "backlash.play_rad",
-        lo: 0.0,
-        hi: 0.4,
-        start: 0.0,
-    },
-    Bound {
-        key: "mismatch.stiffness_scale",
-        lo: 0.8,
-        hi: 1.3,
-        start: 1.0,
-    },
-    Bound {
-        key: "mismatch.sigma_a_eq_offset",
-        lo: -0.03,
-        hi: 0.03,
-        start: 0.0,
-    },
-    Bound {
-        key: "mismatch.elongation_scale",
-        lo: 0.85,
-        hi: 1.15,
-        start: 1.0,
-    },
-    Bound {
-        key: "mismatch.sigma_sh_eq_offset",
-        lo: -0.03,
-        hi: 0.03,
-        start: 0.0,
-    },
+const fn bound(key: &'static str, lo: f64, hi: f64, start: f64) -> Bound {
+    Bound { key, lo, hi, start }
+}
+
+/// Every parameter `fit-plant` can fit, with its bounds (`--fit-params` picks from these).
+pub const FITTABLE: [Bound; 17] = [
+    bound("servo.dead_time_secs", 0.0, 0.3, 0.0),
+    bound("servo.time_constant_secs", 0.0, 0.5, 0.02),
+    bound("servo.max_speed_rad_per_s", 2.0, 40.0, 40.0),
+    bound("backlash.play_rad", 0.0, 0.4, 0.0),
+    bound("mismatch.stiffness_scale", 0.6, 1.3, 1.0),
+    bound("mismatch.stiffness_scale[0]", 0.6, 1.3, 1.0),
+    bound("mismatch.stiffness_scale[1]", 0.6, 1.3, 1.0),
+    bound("mismatch.twist_stiffness_scale", 0.1, 2.0, 1.0),
+    bound("mismatch.twist_stiffness_scale[0]", 0.1, 2.0, 1.0),
+    bound("mismatch.twist_stiffness_scale[1]", 0.1, 2.0, 1.0),
+    bound("mismatch.sigma_a_eq_offset", -0.03, 0.03, 0.0),
+    bound("mismatch.elongation_scale", 0.85, 1.15, 1.0),
+    bound("mismatch.elongation_scale[0]", 0.85, 1.15, 1.0),
+    bound("mismatch.elongation_scale[1]", 0.85, 1.15, 1.0),
+    bound("mismatch.sigma_sh_eq_offset", -0.03, 0.03, 0.0),
+    bound("mismatch.kappa_b_eq_offset_per_m", -1.0, 1.0, 0.0),
+    bound("mismatch.mass_scale", 0.5, 2.0, 1.0),
 ];
 
-/// How many parameters the fit moves.
-pub const N_FITTED: usize = 7;
+/// The parameters fitted by default (`--fit-params`' default), in search order.
+pub const DEFAULT_FIT_PARAMS: [&str; 9] = [
+    "servo.dead_time_secs",
+    "servo.max_speed_rad_per_s",
+    "servo.time_constant_secs",
+    "backlash.play_rad",
+    "mismatch.stiffness_scale",
+    "mismatch.sigma_a_eq_offset",
+    "mismatch.elongation_scale",
+    "mismatch.sigma_sh_eq_offset",
+    "mismatch.twist_stiffness_scale",
+];
 
-/// The plant of a parameter vector (same order as [`BOUNDS`]; both rods alike; servo with
-/// 4096-tick goals and a 20 ms position loop).
-pub fn effects_of(x: &[f64; N_FITTED]) -> PlantEffects {
+/// The bounds of the named parameters, in the given order.
+///
+/// # Errors
+/// A name that is not in [`FITTABLE`], or a name given twice.
+pub fn bounds_of(names: &[impl AsRef<str>]) -> anyhow::Result<Vec<Bound>> {
+    let mut out: Vec<Bound> = Vec::new();
+    for n in names {
+        let n = n.as_ref().trim();
+        let Some(b) = FITTABLE.iter().find(|b| b.key == n) else {
+            bail!(
+                "--fit-params: unknown parameter {n:?}; expected one of {}",
+                FITTABLE.map(|b| b.key).join(", ")
+            );
+        };
+        if out.iter().any(|o| o.key == n) {
+            bail!("--fit-params: {n} is given twice");
+        }
+        out.push(*b);
+    }
+    if out.is_empty() {
+        bail!("--fit-params: name at least one parameter");
+    }
+    Ok(out)
+}
+
+/// The fit's base plant: a servo with 4096-tick goals, a 20 ms position loop and no dead time
+/// or speed limit, no play, no mismatch; [`effects_of`] sets the fitted values on it.
+fn base_effects() -> PlantEffects {
     PlantEffects {
         servo: Some(ServoConfig {
-            dead_time_secs: x[0],
-            max_speed_rad_per_s: Some(x[1]),
             time_constant_secs: 0.02,
             ticks_per_rev: Some(DYNAMIXEL_TICKS_PER_REV),
             ..ServoConfig::default()
         }),
-        backlash: Some(BacklashConfig {
-            play_rad: [x[2], x[2]],
-        }),
-        mismatch: Some(ParamMismatch {
-            stiffness_scale: [x[3], x[3]],
-            sigma_a_eq_offset: [x[4], x[4]],
-            elongation_scale: [x[5], x[5]],
-            sigma_sh_eq_offset: [x[6], x[6]],
-            ..ParamMismatch::default()
-        }),
+        backlash: Some(BacklashConfig { play_rad: [0.0; 2] }),
+        mismatch: Some(ParamMismatch::default()),
         mocap: None,
     }
+}
+
+/// The plant of the values `x` of the parameters `bounds` (a key without `[j]` sets both rods).
+pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
+    let mut e = base_effects();
+    for (b, &v) in bounds.iter().zip(x) {
+        let (name, rods) = match b.key.strip_suffix(']').and_then(|k| k.split_once('[')) {
+            Some((name, "0")) => (name, 0..1),
+            Some((name, _)) => (name, 1..2),
+            None => (b.key, 0..2),
+        };
+        let servo = e.servo.as_mut().expect("the base has a servo");
+        let play = &mut e.backlash.as_mut().expect("the base has backlash").play_rad;
+        let m = e.mismatch.as_mut().expect("the base has a mismatch");
+        let per_rod: &mut [f64; 2] = match name {
+            "servo.dead_time_secs" => {
+                servo.dead_time_secs = v;
+                continue;
+            }
+            "servo.max_speed_rad_per_s" => {
+                servo.max_speed_rad_per_s = Some(v);
+                continue;
+            }
+            "servo.time_constant_secs" => {
+                servo.time_constant_secs = v;
+                continue;
+            }
+            "mismatch.mass_scale" => {
+                m.mass_scale = v;
+                continue;
+            }
+            "backlash.play_rad" => play,
+            "mismatch.stiffness_scale" => &mut m.stiffness_scale,
+            "mismatch.twist_stiffness_scale" => &mut m.twist_stiffness_scale,
+            "mismatch.sigma_a_eq_offset" => &mut m.sigma_a_eq_offset,
+            "mismatch.elongation_scale" => &mut m.elongation_scale,
+            "mismatch.sigma_sh_eq_offset" => &mut m.sigma_sh_eq_offset,
+            "mismatch.kappa_b_eq_offset_per_m" => &mut m.kappa_b_eq_offset_per_m,
+            other => unreachable!("{other} is not in FITTABLE"),
+        };
+        for j in rods {
+            per_rod[j] = v;
+        }
+    }
+    e
 }
 
 /// RMS distance (m) of the replay of `run` on the plant `effects` to its measured pose.
@@ -136,6 +186,7 @@ pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow:
         params,
         ImpedanceGains::paper_bci(),
         50.0,
+        super::track::StartArg::Rest,
     )?;
     let Some(rms) = rms else {
         bail!("the run has no measured end effector");
@@ -204,17 +255,18 @@ pub struct PlantFit {
     pub evaluations: usize,
 }
 
-/// Fits [`BOUNDS`] to `train` (coordinate-wise golden section, `sweeps` passes, `evals` per
-/// coordinate); returns the parameter vector and the report.
+/// Fits the parameters `bounds` to `train` (coordinate-wise golden section, `sweeps` passes,
+/// `evals` per coordinate); returns the parameter values and the report.
 ///
 /// # Errors
 /// A failed replay.
 pub fn fit(
+    bounds: &[Bound],
     train: &[&TidyRun],
     closed_loop: Option<&LongCurves>,
     sweeps: usize,
     evals: usize,
-) -> anyhow::Result<([f64; N_FITTED], PlantFit)> {
+) -> anyhow::Result<(Vec<f64>, PlantFit)> {
     let runs = train.len() + usize::from(closed_loop.is_some());
     let mean_rms = |e: &PlantEffects| -> anyhow::Result<f64> {
         let mut s = 0.0;
@@ -227,18 +279,18 @@ pub fn fit(
         Ok(s / runs.max(1) as f64)
     };
     let mut count = 0usize;
-    let mut objective = |x: &[f64; N_FITTED]| -> anyhow::Result<f64> {
+    let mut objective = |x: &[f64]| -> anyhow::Result<f64> {
         count += 1;
-        mean_rms(&effects_of(x))
+        mean_rms(&effects_of(bounds, x))
     };
     let nominal = mean_rms(&PlantEffects::default())?;
-    let mut x = BOUNDS.map(|b| b.start);
+    let mut x: Vec<f64> = bounds.iter().map(|b| b.start).collect();
     let mut fx = objective(&x)?;
     for _ in 0..sweeps {
-        for (i, b) in BOUNDS.iter().enumerate() {
-            let xs = x;
+        for (i, b) in bounds.iter().enumerate() {
+            let xs = x.clone();
             let mut f1 = |v: f64| {
-                let mut y = xs;
+                let mut y = xs.clone();
                 y[i] = v;
                 objective(&y)
             };
@@ -248,12 +300,12 @@ pub fn fit(
         }
     }
     let report = PlantFit {
-        parameters: BOUNDS
+        parameters: bounds
             .iter()
-            .zip(x)
-            .map(|(b, v)| (b.key.to_string(), v))
+            .zip(&x)
+            .map(|(b, v)| (b.key.to_string(), *v))
             .collect(),
-        bounds: BOUNDS.to_vec(),
+        bounds: bounds.to_vec(),
         nominal_train_rms_mm: nominal * 1e3,
         fitted_train_rms_mm: fx * 1e3,
         evaluations: count,
@@ -343,13 +395,15 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("--fit-closed-loop {path}"))?,
         )),
     };
+    let bounds = bounds_of(&t.fit_params)?;
     let (x, fit_report) = fit(
+        &bounds,
         &train,
         closed_loop.as_ref().map(|(_, c)| c),
         t.fit_sweeps,
         8,
     )?;
-    let effects = effects_of(&x);
+    let effects = effects_of(&bounds, &x);
     let mut per_run = Vec::new();
     for (id, r) in &runs {
         per_run.push(RunFit {
@@ -439,9 +493,19 @@ mod tests {
 
     #[test]
     fn the_fit_recovers_a_known_rest_length_stiffness_coupling_and_shear_from_synthetic_replays() {
+        let names = [
+            "servo.dead_time_secs",
+            "servo.max_speed_rad_per_s",
+            "backlash.play_rad",
+            "mismatch.stiffness_scale",
+            "mismatch.sigma_a_eq_offset",
+            "mismatch.elongation_scale",
+            "mismatch.sigma_sh_eq_offset",
+        ];
+        let bounds = bounds_of(&names).unwrap();
         let truth_x = [0.0, 40.0, 0.0, 1.1, 0.01, 0.95, -0.015];
-        let run = synthetic(&effects_of(&truth_x));
-        let (x, report) = fit(&[&run], None, 5, 12).unwrap();
+        let run = synthetic(&effects_of(&bounds, &truth_x));
+        let (x, report) = fit(&bounds, &[&run], None, 5, 12).unwrap();
         assert!(
             report.fitted_train_rms_mm < 0.2 * report.nominal_train_rms_mm,
             "{report:?}"
@@ -450,6 +514,34 @@ mod tests {
         assert!((x[4] - 0.01).abs() < 0.003, "rest strain {}", x[4]);
         assert!((x[5] - 0.95).abs() < 0.02, "elongation coupling {}", x[5]);
         assert!((x[6] + 0.015).abs() < 0.003, "rest shear {}", x[6]);
+    }
+
+    #[test]
+    fn fit_parameters_are_named_by_plant_file_key_and_unknown_or_repeated_ones_are_refused() {
+        let b = bounds_of(&["mismatch.stiffness_scale[1]", "servo.time_constant_secs"]).unwrap();
+        let e = effects_of(&b, &[0.7, 0.08]);
+        let m = e.mismatch.unwrap();
+        assert_eq!(m.stiffness_scale, [1.0, 0.7], "only rod 1");
+        assert_eq!(e.servo.unwrap().time_constant_secs, 0.08);
+        let both = effects_of(&bounds_of(&["backlash.play_rad"]).unwrap(), &[0.05]);
+        assert_eq!(both.backlash.unwrap().play_rad, [0.05, 0.05]);
+        // Every fittable key maps to a field (none reaches the unreachable arm).
+        for f in FITTABLE {
+            let _ = effects_of(&[f], &[f.start]);
+            assert!(f.lo < f.hi && (f.lo..=f.hi).contains(&f.start), "{f:?}");
+        }
+        let e = bounds_of(&["mismatch.stifness_scale"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("stifness_scale") && e.contains("expected one of"),
+            "{e}"
+        );
+        let e = bounds_of(&["backlash.play_rad", "backlash.play_rad"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("twice"), "{e}");
+        assert!(bounds_of(&DEFAULT_FIT_PARAMS).is_ok());
     }
 
     #[test]

@@ -10,7 +10,9 @@
 //!
 //! `--plant nominal` is the controller's own model; `--plant FILE.toml` adds the effects of
 //! [`PlantEffects`] (unknown keys and unphysical values are refused, naming the key). The robot
-//! starts at rest (q = q̇ = 0, φ = 0). `--end-effector none` is the robot without the 25 mm
+//! starts at rest (q = q̇ = 0, φ = 0), or with `--start measured` (attractor mode) at rest where
+//! the file's first measured end-effector point is, for a run logged mid-session.
+//! `--end-effector none` is the robot without the 25 mm
 //! attachment, whose end effector is the platform's top surface (the iser-2023 runs).
 //!
 //! Writes `trace.csv`, `report.json` (no wall-clock data: the same arguments give the same
@@ -24,7 +26,8 @@ use serde::Serialize;
 use softbci_core::control::{ControllerConfig, ImpedanceController, ImpedanceGains};
 use softbci_core::model::{HsaParams, Vec2};
 use softbci_core::sim::effects::{
-    EffectPlant, PlantEffects, TrackSample, replay_actuation, track_attractor,
+    EffectPlant, PlantEffects, TrackSample, replay_actuation, settle_at, track_attractor_from,
+    twist_for_position,
 };
 use softbci_core::sim::plant::PlantConfig;
 
@@ -53,6 +56,21 @@ impl EndEffectorArg {
     }
 }
 
+/// Where a tracking run starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartArg {
+    /// At rest: q = q̇ = 0, φ = 0 (a run that began with the robot untwisted).
+    Rest,
+    /// At rest at the file's first measured end-effector point: the plant is brought there by
+    /// the twist whose equilibrium is nearest it, held 5 s through its servo and play, and the
+    /// controller's last command is that twist (a run logged mid-session, as the ADL run).
+    Measured,
+}
+
+/// How long [`StartArg::Measured`] holds the start twist before the run, s.
+pub const SETTLE_SECS: f64 = 5.0;
+
 /// Options of `softbci experiment track`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrackArgs {
@@ -70,6 +88,9 @@ pub struct TrackArgs {
     /// track: end effector of the robot.
     #[arg(long, value_enum, default_value = "attachment")]
     pub end_effector: EndEffectorArg,
+    /// track --attractor: where the robot starts.
+    #[arg(long, value_enum, default_value = "rest")]
+    pub start: StartArg,
     /// fit-plant: the folder of the iser-2023 tidy runs.
     #[arg(
         long,
@@ -92,6 +113,15 @@ pub struct TrackArgs {
         default_value = "../shared/data/robot/privileged_20231030_181558.csv"
     )]
     pub fit_closed_loop: String,
+    /// fit-plant: the parameters fitted, comma-separated plant-file keys (`[0]`/`[1]` for one
+    /// rod, no index for both alike); see docs/plant.md for the list and bounds.
+    #[arg(
+        long,
+        value_name = "KEY,...",
+        value_delimiter = ',',
+        default_values_t = super::fit_plant::DEFAULT_FIT_PARAMS.map(String::from)
+    )]
+    pub fit_params: Vec<String>,
 }
 
 /// Parses a plant-effects TOML text (the keys of [`PlantEffects`]) and validates it.
@@ -216,9 +246,15 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             let curves = LongCurves::read(path)?;
             let (stem, _, _) = curves.target()?;
             let rate = 50.0;
-            let (samples, rms) =
-                follow_attractor(&curves, &mut plant, params, args.gains.gains()?, rate)
-                    .with_context(|| path.display().to_string())?;
+            let (samples, rms) = follow_attractor(
+                &curves,
+                &mut plant,
+                params,
+                args.gains.gains()?,
+                rate,
+                t.start,
+            )
+            .with_context(|| path.display().to_string())?;
             let measured = match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
                 (Some(x), Some(y)) if !x.is_empty() && !y.is_empty() => Some((x, y)),
                 _ => None,
@@ -257,6 +293,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             })
         }
         (None, Some(path)) => {
+            if t.start != StartArg::Rest {
+                bail!(
+                    "--start measured is for --attractor runs; an --actuation replay starts at rest"
+                );
+            }
             let run = TidyRun::read(path)?;
             let (samples, rms) = replay_tidy(&run, &mut plant)?;
             let t0 = run.t_secs[0];
@@ -308,18 +349,21 @@ pub fn replay_tidy(
     Ok((samples, rms))
 }
 
-/// Follows the file's attractor (or setpoint) curves from rest with the impedance controller on
-/// `plant` at `rate_hz`; returns the trace and the RMS distance to the file's measured end
-/// effector at its vertices inside the run (None without `endeffector_x/y`).
+/// Follows the file's attractor (or setpoint) curves from `start` with the impedance controller
+/// on `plant` at `rate_hz`; returns the trace (t = 0 at the file's t = 0) and the RMS distance
+/// to the file's measured end effector at its vertices inside the run (None without
+/// `endeffector_x/y`).
 ///
 /// # Errors
-/// Curves that end at or before t = 0, bad gains or a failed simulation.
+/// Curves that end at or before t = 0, `--start measured` without a measured end effector, bad
+/// gains or a failed simulation.
 pub fn follow_attractor(
     curves: &LongCurves,
     plant: &mut EffectPlant,
     params: HsaParams,
     gains: ImpedanceGains,
     rate_hz: f64,
+    start: StartArg,
 ) -> anyhow::Result<(Vec<TrackSample>, Option<RmsError>)> {
     let (stem, cx, cy) = curves.target()?;
     let t_end = cx
@@ -330,8 +374,24 @@ pub fn follow_attractor(
         bail!("the {stem} curves end at or before t = 0");
     }
     let controller = ImpedanceController::new(params, gains, ControllerConfig::REFERENCE)?;
+    let phi0 = match start {
+        StartArg::Rest => Vec2::zeros(),
+        StartArg::Measured => {
+            let first = |name: &str| curves.curve(name).and_then(|c| c.first()).map(|v| v.1);
+            let (Some(x), Some(y)) = (first("endeffector_x"), first("endeffector_y")) else {
+                bail!("--start measured: the file has no endeffector_x/y curve");
+            };
+            let (phi, _) = twist_for_position(plant, Vec2::new(x, y))?;
+            settle_at(plant, &phi, SETTLE_SECS)?;
+            phi
+        }
+    };
+    let t0 = plant.time_secs();
     let target = |s: f64| Vec2::new(interpolate(cx, s), interpolate(cy, s));
-    let samples = track_attractor(plant, &controller, &target, t_end, rate_hz)?;
+    let mut samples = track_attractor_from(plant, &controller, &target, t_end, rate_hz, phi0)?;
+    for s in &mut samples {
+        s.t_secs -= t0;
+    }
     // RMS at the measured vertices within the run, the trace interpolated there.
     let sim_x: Vec<(f64, f64)> = samples.iter().map(|s| (s.t_secs, s.ee.x_m)).collect();
     let sim_y: Vec<(f64, f64)> = samples.iter().map(|s| (s.t_secs, s.ee.y_m)).collect();
@@ -503,6 +563,51 @@ mod tests {
         assert!(run.report.final_attractor_error_mm.unwrap() < 0.5);
         let rms = run.report.rms.unwrap();
         assert!(rms.distance_mm.is_finite() && rms.distance_mm > 0.0);
+    }
+
+    #[test]
+    fn a_run_logged_mid_session_can_start_where_its_end_effector_was() {
+        // The ADL file starts 379 s into the session, the end effector at (−55, 139) mm.
+        let file = robot_data().join("adl_20231031_203004.csv");
+        let line = |start: &str| {
+            format!(
+                "x track --attractor {} --gains run --start {start}",
+                file.display()
+            )
+        };
+        let measured = simulate(&args(&line("measured"))).unwrap();
+        let rest = simulate(&args(&line("rest"))).unwrap();
+        let curves = LongCurves::read(&file).unwrap();
+        let m0 = [
+            curves.curve("endeffector_x").unwrap()[0].1,
+            curves.curve("endeffector_y").unwrap()[0].1,
+        ];
+        let first = measured.samples[0];
+        assert!(
+            first.t_secs.abs() < 1e-9,
+            "the trace starts at the file's t = 0"
+        );
+        let d = (first.ee.x_m - m0[0]).hypot(first.ee.y_m - m0[1]);
+        // The twist holds the nominal robot within 0.5 mm of a reachable point.
+        assert!(d < 5e-4, "{d} m from the first measured point");
+        assert!(
+            rest.samples[0].ee.x_m.abs() < 1e-9,
+            "from rest it starts straight"
+        );
+        assert_eq!(measured.samples.len(), rest.samples.len());
+        // Same duration, to the round-off of subtracting the 5 s settling time.
+        assert!((measured.report.t_end_secs - rest.report.t_end_secs).abs() < 1e-9);
+        let e = format!(
+            "{:#}",
+            simulate(&args(&format!(
+                "x track --actuation {} --start measured",
+                robot_data()
+                    .join("iser-2023/20230925_113825_tidy.csv")
+                    .display()
+            )))
+            .unwrap_err()
+        );
+        assert!(e.contains("--start measured"), "{e}");
     }
 
     #[test]
