@@ -121,6 +121,42 @@ impl PlantEffects {
             None => nominal.clone(),
         }
     }
+
+    /// These effects with the rest shear and axial strain offsets (both rods alike) moved so
+    /// that the untwisted robot rests with its end effector at `rest_m`: the session's zero, as
+    /// taken from the first motion-capture frame before any command acts. Newton on the static
+    /// equilibrium at φ = 0 (x follows the rest shear, y the rest axial strain, both × l), to
+    /// 1e-8 m or 8 iterations; returns the effects and the distance left, m.
+    ///
+    /// # Errors
+    /// Offsets that leave the valid range (|σ| ≤ 0.5, a rest pose far from the robot's), or a
+    /// failed static solve.
+    pub fn zeroed_at_rest(
+        &self,
+        nominal: &HsaParams,
+        rest_m: Vec2,
+    ) -> Result<(PlantEffects, f64), SimError> {
+        let mut out = *self;
+        let l = nominal.l_m;
+        let mut miss = f64::INFINITY;
+        for _ in 0..8 {
+            let plant = Plant::new(out.plant_params(nominal), PlantConfig::FAST)?;
+            let r = rest_m - plant.steady_state(&Vec2::zeros())?.pose.position();
+            miss = r.norm();
+            if miss < 1e-8 {
+                break;
+            }
+            let m = out.mismatch.get_or_insert_with(ParamMismatch::default);
+            for j in 0..2 {
+                m.sigma_sh_eq_offset[j] += r.x / l;
+                m.sigma_a_eq_offset[j] += r.y / l;
+            }
+            out.validate().map_err(|e| match e {
+                EffectsError::Invalid { key, .. } => SimError::BadConfig { field: key },
+            })?;
+        }
+        Ok((out, miss))
+    }
 }
 
 /// A [`Plant`] with the servo, backlash and motion-capture effects around it (the parameter
@@ -689,6 +725,53 @@ mod tests {
         let (phi, miss) = twist_for_position(&p, rest - Vec2::new(0.0, 0.01)).unwrap();
         assert!(phi.abs().max() < 1e-3, "{phi}");
         assert!((miss - 0.01).abs() < 1e-3, "{miss}");
+    }
+
+    #[test]
+    fn zeroing_at_a_measured_rest_pose_moves_the_rest_strains_until_the_robot_rests_there() {
+        let effects = PlantEffects {
+            mismatch: Some(ParamMismatch {
+                stiffness_scale: [0.8; 2],
+                sigma_sh_eq_offset: [-0.02; 2],
+                ..ParamMismatch::default()
+            }),
+            ..PlantEffects::default()
+        };
+        let rest = |e: &PlantEffects| {
+            Plant::new(e.plant_params(&nominal()), PlantConfig::FAST)
+                .unwrap()
+                .steady_state(&Vec2::zeros())
+                .unwrap()
+                .pose
+                .position()
+        };
+        let before = rest(&effects);
+        // 0.6 mm to the right, 1 mm further down: a longer rod pair than the file says.
+        let goal = before + Vec2::new(0.0006, 0.001);
+        let (zeroed, miss) = effects.zeroed_at_rest(&nominal(), goal).unwrap();
+        assert!(
+            miss < 1e-8 && (rest(&zeroed) - goal).norm() < 1e-8,
+            "{miss}"
+        );
+        let m = zeroed.mismatch.unwrap();
+        assert!(m.sigma_a_eq_offset[0] > 0.0 && m.sigma_a_eq_offset[0] == m.sigma_a_eq_offset[1]);
+        assert!(
+            m.sigma_sh_eq_offset[0] > -0.02,
+            "{:?}",
+            m.sigma_sh_eq_offset
+        );
+        assert_eq!(m.stiffness_scale, [0.8; 2], "nothing else moves");
+        // A nominal plant gets a mismatch section holding only the offsets.
+        let (z, _) = PlantEffects::default()
+            .zeroed_at_rest(&nominal(), goal)
+            .unwrap();
+        assert!(z.mismatch.is_some() && z.servo.is_none());
+        // A rest pose no offset in range can reach is refused, naming the key.
+        assert!(
+            PlantEffects::default()
+                .zeroed_at_rest(&nominal(), goal + Vec2::new(0.0, 0.05))
+                .is_err()
+        );
     }
 
     #[test]

@@ -68,6 +68,18 @@ pub enum StartArg {
     Measured,
 }
 
+/// The robot's rest pose in a tracking run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RestPoseArg {
+    /// The plant's own (its parameters and rest-strain offsets).
+    Plant,
+    /// The file's first measured pose, taken as the run's zero: the plant's rest shear and axial
+    /// strain offsets are moved so the untwisted robot rests there (a run that began at rest;
+    /// the rest length differs by about ±1 % from run to run).
+    Measured,
+}
+
 /// How long [`StartArg::Measured`] holds the start twist before the run, s.
 pub const SETTLE_SECS: f64 = 5.0;
 
@@ -91,6 +103,14 @@ pub struct TrackArgs {
     /// track --attractor: where the robot starts.
     #[arg(long, value_enum, default_value = "rest")]
     pub start: StartArg,
+    /// track: take the RMS over `START,END` seconds of the file's time only (e.g. `0,74` for
+    /// the ADL run before its nozzle contact, which `track` does not simulate).
+    #[arg(long, value_name = "START,END", value_delimiter = ',')]
+    pub rms_window: Option<Vec<f64>>,
+    /// track: the robot's rest pose: the plant's own, or the file's first measured pose (the
+    /// run's zero; for a run that began at rest).
+    #[arg(long, value_enum, default_value = "plant")]
+    pub rest_pose: RestPoseArg,
     /// fit-plant: the folder of the iser-2023 tidy runs.
     #[arg(
         long,
@@ -204,6 +224,11 @@ pub struct TrackReport {
     pub end_effector: EndEffectorArg,
     /// Gains preset (attractor mode).
     pub gains: Option<GainsArg>,
+    /// Where the robot started (attractor mode; an actuation replay starts at rest).
+    pub start: StartArg,
+    /// The rest pose: the plant's own, or the file's first measured pose (`effects` then holds
+    /// the moved rest-strain offsets).
+    pub rest_pose: RestPoseArg,
     /// Control rate (attractor mode) or mean row rate (actuation), Hz.
     pub rate_hz: f64,
     /// First sample time, s.
@@ -212,8 +237,11 @@ pub struct TrackReport {
     pub t_end_secs: f64,
     /// Samples in the trace.
     pub samples: usize,
-    /// RMS distance to the file's measured end effector (None if it has none).
+    /// RMS distance to the file's measured end effector (None if it has none), over
+    /// `rms_window_secs` if set.
     pub rms: Option<RmsError>,
+    /// The time window of the RMS, s (None: the whole run).
+    pub rms_window_secs: Option<[f64; 2]>,
     /// Mean distance of the simulated end effector from the attractor over the last 10 % of
     /// the run, mm (attractor mode).
     pub final_attractor_error_mm: Option<f64>,
@@ -236,14 +264,40 @@ pub struct TrackRun {
 /// Bad options or input files, or a failed simulation.
 pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     let t = &args.track;
-    let effects = load_plant(&t.plant)?;
+    let window = match t.rms_window.as_deref() {
+        None => None,
+        Some(&[a, b]) if a.is_finite() && b.is_finite() && a < b => Some([a, b]),
+        Some(w) => bail!("--rms-window {w:?}: give START,END seconds with START < END"),
+    };
+    let mut effects = load_plant(&t.plant)?;
     let end_effector = t.end_effector;
     let params = end_effector.params();
-    let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
     let plant_name = t.plant.clone();
+    let mut zero = |first: Option<[f64; 2]>| -> anyhow::Result<()> {
+        if t.rest_pose == RestPoseArg::Measured {
+            let Some(p) = first else {
+                bail!("--rest-pose measured: the file has no measured pose at its start");
+            };
+            effects = effects
+                .zeroed_at_rest(&params, Vec2::from(p))
+                .context("--rest-pose measured")?
+                .0;
+        }
+        Ok(())
+    };
     match (&t.attractor, &t.actuation) {
         (Some(path), None) => {
             let curves = LongCurves::read(path)?;
+            if t.rest_pose == RestPoseArg::Measured && t.start == StartArg::Measured {
+                bail!("--rest-pose measured is for a run that began at rest, not --start measured");
+            }
+            let first = |name: &str| curves.curve(name).and_then(|c| c.first()).map(|v| v.1);
+            zero(
+                first("endeffector_x")
+                    .zip(first("endeffector_y"))
+                    .map(|(x, y)| [x, y]),
+            )?;
+            let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (stem, _, _) = curves.target()?;
             let rate = 50.0;
             let (samples, rms) = follow_attractor(
@@ -253,6 +307,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 args.gains.gains()?,
                 rate,
                 t.start,
+                window,
             )
             .with_context(|| path.display().to_string())?;
             let measured = match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
@@ -273,7 +328,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 / tail.len().max(1) as f64;
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v2",
+                    schema: "softbci.track.v3",
                     mode: "attractor",
                     input: path.display().to_string(),
                     followed: Some(stem),
@@ -281,11 +336,14 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     effects,
                     end_effector,
                     gains: Some(args.gains),
+                    start: t.start,
+                    rest_pose: t.rest_pose,
                     rate_hz: rate,
                     t_start_secs: samples.first().map_or(0.0, |s| s.t_secs),
                     t_end_secs: samples.last().map_or(0.0, |s| s.t_secs),
                     samples: samples.len(),
                     rms,
+                    rms_window_secs: window,
                     final_attractor_error_mm: Some(final_err * 1e3),
                 },
                 samples,
@@ -299,12 +357,24 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 );
             }
             let run = TidyRun::read(path)?;
-            let (samples, rms) = replay_tidy(&run, &mut plant)?;
+            zero(run.ee_m.first().copied().flatten())?;
+            let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
+            let (samples, mut rms) = replay_tidy(&run, &mut plant)?;
+            if let Some([a, b]) = window {
+                let (mut dx, mut dy) = (Vec::new(), Vec::new());
+                for (s, m) in samples.iter().zip(&run.ee_m) {
+                    if let (Some(m), true) = (m, (a..=b).contains(&s.t_secs)) {
+                        dx.push(s.ee.x_m - m[0]);
+                        dy.push(s.ee.y_m - m[1]);
+                    }
+                }
+                rms = RmsError::of(&dx, &dy);
+            }
             let t0 = run.t_secs[0];
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v2",
+                    schema: "softbci.track.v3",
                     mode: "actuation",
                     input: path.display().to_string(),
                     followed: None,
@@ -312,11 +382,14 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     effects,
                     end_effector,
                     gains: None,
+                    start: StartArg::Rest,
+                    rest_pose: t.rest_pose,
                     rate_hz: (run.t_secs.len() - 1) as f64 / (t1 - t0),
                     t_start_secs: t0,
                     t_end_secs: t1,
                     samples: samples.len(),
                     rms,
+                    rms_window_secs: window,
                     final_attractor_error_mm: None,
                 },
                 samples,
@@ -351,8 +424,8 @@ pub fn replay_tidy(
 
 /// Follows the file's attractor (or setpoint) curves from `start` with the impedance controller
 /// on `plant` at `rate_hz`; returns the trace (t = 0 at the file's t = 0) and the RMS distance
-/// to the file's measured end effector at its vertices inside the run (None without
-/// `endeffector_x/y`).
+/// to the file's measured end effector at its vertices inside the run and inside `window` if
+/// given (None without `endeffector_x/y`).
 ///
 /// # Errors
 /// Curves that end at or before t = 0, `--start measured` without a measured end effector, bad
@@ -364,6 +437,7 @@ pub fn follow_attractor(
     gains: ImpedanceGains,
     rate_hz: f64,
     start: StartArg,
+    window: Option<[f64; 2]>,
 ) -> anyhow::Result<(Vec<TrackSample>, Option<RmsError>)> {
     let (stem, cx, cy) = curves.target()?;
     let t_end = cx
@@ -401,6 +475,7 @@ pub fn follow_attractor(
             .unwrap_or(&[])
             .iter()
             .filter(|(tm, _)| (0.0..=t_end).contains(tm))
+            .filter(|(tm, _)| window.is_none_or(|[a, b]| (a..=b).contains(tm)))
             .map(|&(tm, v)| interpolate(sim, tm) - v)
             .collect()
     };
@@ -507,6 +582,11 @@ mod tests {
         let e = load_plant("fitted").unwrap();
         assert!(e.servo.is_some() && e.backlash.is_some() && e.mismatch.is_some());
         assert!(e.mocap.is_none());
+        // Stop 24's fit, kept for the figures made with it, still reads (it predates
+        // `twist_stiffness_scale`, which then stays neutral).
+        let old = parse_plant(include_str!("../../../config/plant-fitted-stop24.toml")).unwrap();
+        assert_eq!(old.mismatch.unwrap().twist_stiffness_scale, [1.0; 2]);
+        assert_ne!(old, e);
     }
 
     #[test]
@@ -608,6 +688,55 @@ mod tests {
             .unwrap_err()
         );
         assert!(e.contains("--start measured"), "{e}");
+    }
+
+    #[test]
+    fn a_replay_zeroed_at_its_first_measured_pose_moves_only_the_rest_strains() {
+        let file = robot_data().join("iser-2023/20230925_113825_tidy.csv");
+        let line = format!(
+            "x track --actuation {} --end-effector none --rest-pose measured",
+            file.display()
+        );
+        let run = simulate(&args(&line)).unwrap();
+        assert_eq!(run.report.rest_pose, RestPoseArg::Measured);
+        let m = run.report.effects.mismatch.unwrap();
+        // The run rests 1 mm lower than the nominal robot (y ≈ 111.2 against 110.2 mm).
+        assert!(
+            m.sigma_a_eq_offset[0] > 0.01 && m.sigma_a_eq_offset[0] < 0.03,
+            "{m:?}"
+        );
+        assert!(run.report.effects.servo.is_none() && m.stiffness_scale == [1.0; 2]);
+        assert!(run.report.rms.unwrap().distance_mm.is_finite());
+        let adl = robot_data().join("adl_20231031_203004.csv");
+        let e = format!(
+            "{:#}",
+            simulate(&args(&format!(
+                "x track --attractor {} --start measured --rest-pose measured",
+                adl.display()
+            )))
+            .unwrap_err()
+        );
+        assert!(e.contains("--rest-pose measured"), "{e}");
+    }
+
+    #[test]
+    fn the_rms_can_be_restricted_to_a_time_window_of_the_file() {
+        let file = robot_data().join("adl_20231031_203004.csv");
+        let line = |extra: &str| format!("x track --attractor {} {extra}", file.display());
+        let all = simulate(&args(&line(""))).unwrap();
+        let before = simulate(&args(&line("--rms-window 0,74"))).unwrap();
+        let (a, b) = (all.report.rms.unwrap(), before.report.rms.unwrap());
+        assert_eq!(before.report.rms_window_secs, Some([0.0, 74.0]));
+        assert!(all.report.rms_window_secs.is_none());
+        // The same trace; the RMS over the vertices before 74 s only (the file has 439 x and
+        // y vertices over 111 s, 263 of them before the contact).
+        assert_eq!(all.samples, before.samples);
+        assert!(b.samples < a.samples && b.samples > 100, "{b:?} vs {a:?}");
+        assert!((a.distance_mm - b.distance_mm).abs() > 0.1);
+        for bad in ["--rms-window 5", "--rms-window 74,0", "--rms-window 0,inf"] {
+            let e = format!("{:#}", simulate(&args(&line(bad))).unwrap_err());
+            assert!(e.contains("--rms-window"), "{bad}: {e}");
+        }
     }
 
     #[test]
