@@ -1,6 +1,6 @@
 //! The privileged baseline (nine setpoints × 60 s, 540 s) on the fitted plant
-//! (`config/plant-fitted.toml`: servo with dead time, speed limit and 1 ms updates, backlash,
-//! parameter mismatch) and, for comparison, on the nominal plant, on a virtual clock.
+//! (`config/plant-fitted.toml`: servo with dead time, lag, speed limit and 2 ms updates,
+//! backlash, parameter mismatch) and, for comparison, on the nominal plant, on a virtual clock.
 //!
 //! Target (issue 17): one 540 s run on the fitted plant under 2 s on this machine.
 //!
