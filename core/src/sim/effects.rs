@@ -421,6 +421,43 @@ pub fn track_attractor_from(
     control_rate_hz: f64,
     phi0_rad: Vec2,
 ) -> Result<Vec<TrackSample>, SimError> {
+    track_attractor_in(
+        plant,
+        controller,
+        attractor_m,
+        duration_secs,
+        control_rate_hz,
+        phi0_rad,
+        &mut NoForce,
+    )
+}
+
+/// Something the end effector can touch: its force acts on the plant during each step (as an
+/// [`ExternalForce`]), and its own state (a friction anchor, a nozzle that sprang back) moves
+/// after the step from the end effector's position and velocity there.
+pub trait Environment: ExternalForce {
+    /// Advances the environment's state after a plant step.
+    fn after_step(&mut self, p_m: &Vec2, v_m_per_s: &Vec2);
+}
+
+impl Environment for NoForce {
+    fn after_step(&mut self, _: &Vec2, _: &Vec2) {}
+}
+
+/// [`track_attractor_from`] with the end effector in `environment` (a push button, say): the
+/// plant steps with its force, and it moves on after each control interval.
+///
+/// # Errors
+/// The controller's or the plant's errors.
+pub fn track_attractor_in<E: Environment>(
+    plant: &mut EffectPlant,
+    controller: &ImpedanceController,
+    attractor_m: &dyn Fn(f64) -> Vec2,
+    duration_secs: f64,
+    control_rate_hz: f64,
+    phi0_rad: Vec2,
+    environment: &mut E,
+) -> Result<Vec<TrackSample>, SimError> {
     if !(control_rate_hz.is_finite() && control_rate_hz > 0.0) {
         return Err(SimError::BadConfig {
             field: "control_rate_hz",
@@ -480,7 +517,10 @@ pub fn track_attractor_from(
         phi = control.phi_cmd_rad;
         out.push(sample(plant, phi, Some(p_des)));
         if k < n {
-            plant.step(&phi, dt)?;
+            plant.step_with_force(&phi, dt, &*environment)?;
+            let p = plant.plant().ee_pose().position();
+            let v = plant.plant().ee_velocity();
+            environment.after_step(&p, &Vec2::new(v[0], v[1]));
         }
     }
     Ok(out)

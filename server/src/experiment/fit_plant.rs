@@ -186,8 +186,7 @@ pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow:
         params,
         ImpedanceGains::paper_bci(),
         50.0,
-        super::track::StartArg::Rest,
-        None,
+        &super::track::FollowOptions::PLAIN,
     )?;
     let Some(rms) = rms else {
         bail!("the run has no measured end effector");

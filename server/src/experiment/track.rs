@@ -11,7 +11,9 @@
 //! `--plant nominal` is the controller's own model; `--plant FILE.toml` adds the effects of
 //! [`PlantEffects`] (unknown keys and unphysical values are refused, naming the key). The robot
 //! starts at rest (q = q̇ = 0, φ = 0), or with `--start measured` (attractor mode) at rest where
-//! the file's first measured end-effector point is, for a run logged mid-session.
+//! the file's first measured end-effector point is, for a run logged mid-session. `--nozzle adl`
+//! puts the ADL experiment's push button in the way; `--rest-pose measured` zeroes the plant at
+//! the file's first pose; `--rms-window` restricts the RMS to part of the run.
 //! `--end-effector none` is the robot without the 25 mm
 //! attachment, whose end effector is the platform's top surface (the iser-2023 runs).
 //!
@@ -24,12 +26,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde::Serialize;
 use softbci_core::control::{ControllerConfig, ImpedanceController, ImpedanceGains};
+use softbci_core::experiment::adl::{ButtonConfig, PushButton};
 use softbci_core::model::{HsaParams, Vec2};
 use softbci_core::sim::effects::{
-    EffectPlant, PlantEffects, TrackSample, replay_actuation, settle_at, track_attractor_from,
+    EffectPlant, PlantEffects, TrackSample, replay_actuation, settle_at, track_attractor_in,
     twist_for_position,
 };
-use softbci_core::sim::plant::PlantConfig;
+use softbci_core::sim::plant::{NoForce, PlantConfig};
 
 use super::robot_data::{LongCurves, TidyRun, interpolate};
 use super::{ExperimentArgs, GainsArg};
@@ -80,6 +83,38 @@ pub enum RestPoseArg {
     Measured,
 }
 
+/// A nozzle for the end effector to press in a tracking run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NozzleArg {
+    /// Nothing to touch.
+    None,
+    /// The push button of `softbci experiment adl` (cap at (5, 150) mm pressed along 1.31 rad,
+    /// 300 N/m over 3 mm of travel, a hard stop, friction 0.5; `--nozzle-centre-mm` moves it).
+    Adl,
+}
+
+/// What `follow_attractor` does besides following: where it starts, where it takes the RMS,
+/// what the end effector can touch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowOptions {
+    /// Where the robot starts.
+    pub start: StartArg,
+    /// The RMS over this window of the file's time only, s.
+    pub window: Option<[f64; 2]>,
+    /// A nozzle to press.
+    pub nozzle: Option<ButtonConfig>,
+}
+
+impl FollowOptions {
+    /// From rest, the whole run, nothing to touch.
+    pub const PLAIN: Self = Self {
+        start: StartArg::Rest,
+        window: None,
+        nozzle: None,
+    };
+}
+
 /// How long [`StartArg::Measured`] holds the start twist before the run, s.
 pub const SETTLE_SECS: f64 = 5.0;
 
@@ -103,6 +138,13 @@ pub struct TrackArgs {
     /// track --attractor: where the robot starts.
     #[arg(long, value_enum, default_value = "rest")]
     pub start: StartArg,
+    /// track --attractor: a nozzle the end effector can press (the ADL run pressed one from
+    /// 74 s to 104 s).
+    #[arg(long, value_enum, default_value = "none")]
+    pub nozzle: NozzleArg,
+    /// track --attractor --nozzle adl: the centre of the nozzle's cap at rest, mm.
+    #[arg(long, value_name = "X,Y", value_delimiter = ',')]
+    pub nozzle_centre_mm: Option<Vec<f64>>,
     /// track: take the RMS over `START,END` seconds of the file's time only (e.g. `0,74` for
     /// the ADL run before its nozzle contact, which `track` does not simulate).
     #[arg(long, value_name = "START,END", value_delimiter = ',')]
@@ -242,6 +284,8 @@ pub struct TrackReport {
     pub rms: Option<RmsError>,
     /// The time window of the RMS, s (None: the whole run).
     pub rms_window_secs: Option<[f64; 2]>,
+    /// The nozzle the end effector could press (attractor mode).
+    pub nozzle: Option<ButtonConfig>,
     /// Mean distance of the simulated end effector from the attractor over the last 10 % of
     /// the run, mm (attractor mode).
     pub final_attractor_error_mm: Option<f64>,
@@ -269,6 +313,25 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
         Some(&[a, b]) if a.is_finite() && b.is_finite() && a < b => Some([a, b]),
         Some(w) => bail!("--rms-window {w:?}: give START,END seconds with START < END"),
     };
+    let nozzle = match (t.nozzle, t.nozzle_centre_mm.as_deref()) {
+        (NozzleArg::None, None) => None,
+        (NozzleArg::None, Some(_)) => bail!("--nozzle-centre-mm needs --nozzle adl"),
+        (NozzleArg::Adl, c) => {
+            let mut b = ButtonConfig::default();
+            match c {
+                None => {}
+                Some(&[x, y]) if x.is_finite() && y.is_finite() => {
+                    b.centre_m = [x * 1e-3, y * 1e-3];
+                }
+                Some(c) => bail!("--nozzle-centre-mm {c:?}: give X,Y in mm"),
+            }
+            PushButton::new(b).context("--nozzle")?;
+            Some(b)
+        }
+    };
+    if nozzle.is_some() && t.actuation.is_some() {
+        bail!("--nozzle is for --attractor runs (an --actuation replay has no contact)");
+    }
     let mut effects = load_plant(&t.plant)?;
     let end_effector = t.end_effector;
     let params = end_effector.params();
@@ -306,8 +369,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 params,
                 args.gains.gains()?,
                 rate,
-                t.start,
-                window,
+                &FollowOptions {
+                    start: t.start,
+                    window,
+                    nozzle,
+                },
             )
             .with_context(|| path.display().to_string())?;
             let measured = match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
@@ -344,6 +410,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     samples: samples.len(),
                     rms,
                     rms_window_secs: window,
+                    nozzle,
                     final_attractor_error_mm: Some(final_err * 1e3),
                 },
                 samples,
@@ -390,6 +457,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     samples: samples.len(),
                     rms,
                     rms_window_secs: window,
+                    nozzle: None,
                     final_attractor_error_mm: None,
                 },
                 samples,
@@ -436,9 +504,13 @@ pub fn follow_attractor(
     params: HsaParams,
     gains: ImpedanceGains,
     rate_hz: f64,
-    start: StartArg,
-    window: Option<[f64; 2]>,
+    options: &FollowOptions,
 ) -> anyhow::Result<(Vec<TrackSample>, Option<RmsError>)> {
+    let FollowOptions {
+        start,
+        window,
+        nozzle,
+    } = *options;
     let (stem, cx, cy) = curves.target()?;
     let t_end = cx
         .last()
@@ -462,7 +534,26 @@ pub fn follow_attractor(
     };
     let t0 = plant.time_secs();
     let target = |s: f64| Vec2::new(interpolate(cx, s), interpolate(cy, s));
-    let mut samples = track_attractor_from(plant, &controller, &target, t_end, rate_hz, phi0)?;
+    let mut samples = match nozzle {
+        None => track_attractor_in(
+            plant,
+            &controller,
+            &target,
+            t_end,
+            rate_hz,
+            phi0,
+            &mut NoForce,
+        )?,
+        Some(b) => track_attractor_in(
+            plant,
+            &controller,
+            &target,
+            t_end,
+            rate_hz,
+            phi0,
+            &mut PushButton::new(b)?,
+        )?,
+    };
     for s in &mut samples {
         s.t_secs -= t0;
     }
@@ -737,6 +828,58 @@ mod tests {
             let e = format!("{:#}", simulate(&args(&line(bad))).unwrap_err());
             assert!(e.contains("--rms-window"), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn a_nozzle_holds_the_end_effector_where_the_free_robot_would_rise_past_it() {
+        let file = robot_data().join("adl_20231031_203004.csv");
+        let line = |extra: &str| {
+            format!(
+                "x track --attractor {} --gains run --start measured {extra}",
+                file.display()
+            )
+        };
+        // Deepest point along y from 80 s to 100 s, while the attractor is far past the nozzle.
+        let deepest = |run: &TrackRun| {
+            run.samples
+                .iter()
+                .filter(|s| (80.0..100.0).contains(&s.t_secs))
+                .map(|s| s.ee.y_m)
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        let free = simulate(&args(&line(""))).unwrap();
+        let pressed = simulate(&args(&line("--nozzle adl"))).unwrap();
+        let moved = simulate(&args(&line("--nozzle adl --nozzle-centre-mm 5.5,145.5"))).unwrap();
+        assert!(deepest(&free) > 0.160, "{}", deepest(&free));
+        // The cap at y = 150 mm, 3 mm of travel, then a 5000 N/m stop.
+        let d = deepest(&pressed);
+        assert!(d > 0.150 && d < 0.158, "{d}");
+        assert!((deepest(&moved) - d - (145.5e-3 - 0.150)).abs() < 1.5e-3);
+        assert_eq!(pressed.report.nozzle.unwrap().centre_m, [0.005, 0.150]);
+        assert!(free.report.nozzle.is_none());
+        // Before the contact the nozzle changes nothing.
+        let before = |r: &TrackRun| r.samples.iter().take_while(|s| s.t_secs < 60.0).count();
+        assert_eq!(
+            free.samples[..before(&free)],
+            pressed.samples[..before(&pressed)]
+        );
+        for bad in [
+            "--nozzle-centre-mm 5,150",
+            "--nozzle adl --nozzle-centre-mm 5",
+        ] {
+            let e = format!("{:#}", simulate(&args(&line(bad))).unwrap_err());
+            assert!(e.contains("--nozzle"), "{bad}: {e}");
+        }
+        let tidy = robot_data().join("iser-2023/20230925_113825_tidy.csv");
+        let e = format!(
+            "{:#}",
+            simulate(&args(&format!(
+                "x track --actuation {} --nozzle adl",
+                tidy.display()
+            )))
+            .unwrap_err()
+        );
+        assert!(e.contains("--nozzle"), "{e}");
     }
 
     #[test]

@@ -164,6 +164,12 @@ impl PushButton {
     }
 }
 
+impl crate::sim::effects::Environment for PushButton {
+    fn after_step(&mut self, p_m: &Vec2, v_m_per_s: &Vec2) {
+        PushButton::after_step(self, p_m, v_m_per_s);
+    }
+}
+
 impl ExternalForce for PushButton {
     fn generalized_force(&self, model: &HsaModel, q: &Vec3, q_dot: &Vec3) -> Vec3 {
         let j = model.jacobian(q);
