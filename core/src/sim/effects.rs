@@ -20,7 +20,8 @@
 use super::SimError;
 use super::mismatch::ParamMismatch;
 use super::mocap::{Mocap, MocapConfig, MocapFrame};
-use super::plant::{ExternalForce, NoForce, Plant, PlantConfig};
+pub use super::plant::NoForce;
+use super::plant::{ExternalForce, Plant, PlantConfig};
 use super::servo::{Backlash, BacklashConfig, Servo, ServoConfig};
 use crate::control::{ControlInput, ImpedanceController};
 use crate::estimate::SavGolDerivative;
@@ -397,37 +398,13 @@ pub fn track_attractor(
     duration_secs: f64,
     control_rate_hz: f64,
 ) -> Result<Vec<TrackSample>, SimError> {
-    track_attractor_from(
-        plant,
-        controller,
-        attractor_m,
-        duration_secs,
-        control_rate_hz,
-        Vec2::zeros(),
-    )
-}
-
-/// [`track_attractor`] with the controller's last twist command `phi0_rad` (its warm start) for
-/// a plant that is not at rest, as after [`settle_at`]. The attractor is read at the run's own
-/// time `k / control_rate_hz` from 0; sample times are the plant's clock.
-///
-/// # Errors
-/// The controller's or the plant's errors.
-pub fn track_attractor_from(
-    plant: &mut EffectPlant,
-    controller: &ImpedanceController,
-    attractor_m: &dyn Fn(f64) -> Vec2,
-    duration_secs: f64,
-    control_rate_hz: f64,
-    phi0_rad: Vec2,
-) -> Result<Vec<TrackSample>, SimError> {
     track_attractor_in(
         plant,
         controller,
         attractor_m,
         duration_secs,
         control_rate_hz,
-        phi0_rad,
+        Vec2::zeros(),
         &mut NoForce,
     )
 }
@@ -444,8 +421,11 @@ impl Environment for NoForce {
     fn after_step(&mut self, _: &Vec2, _: &Vec2) {}
 }
 
-/// [`track_attractor_from`] with the end effector in `environment` (a push button, say): the
-/// plant steps with its force, and it moves on after each control interval.
+/// [`track_attractor`] for a plant that is not at rest (as after [`settle_at`]), with the
+/// controller's last twist command `phi0_rad` (its warm start), and the end effector in
+/// `environment` (a push button, say; [`NoForce`] for none): the plant steps with its force, and
+/// the environment moves on after each control interval. The attractor is read at the run's own
+/// time `k / control_rate_hz` from 0; sample times are the plant's clock.
 ///
 /// # Errors
 /// The controller's or the plant's errors.

@@ -29,10 +29,10 @@ use softbci_core::control::{ControllerConfig, ImpedanceController, ImpedanceGain
 use softbci_core::experiment::adl::{ButtonConfig, PushButton};
 use softbci_core::model::{HsaParams, Vec2};
 use softbci_core::sim::effects::{
-    EffectPlant, PlantEffects, TrackSample, replay_actuation, settle_at, track_attractor_in,
-    twist_for_position,
+    EffectPlant, NoForce, PlantEffects, TrackSample, replay_actuation, settle_at,
+    track_attractor_in, twist_for_position,
 };
-use softbci_core::sim::plant::{NoForce, PlantConfig};
+use softbci_core::sim::plant::PlantConfig;
 
 use super::robot_data::{LongCurves, TidyRun, interpolate};
 use super::{ExperimentArgs, GainsArg};
@@ -628,6 +628,11 @@ mod tests {
         shared_dir().join("data/robot")
     }
 
+    /// The error of a `track` command line that must be refused, with its causes.
+    fn refused(line: &str) -> String {
+        format!("{:#}", simulate(&args(line)).unwrap_err())
+    }
+
     #[test]
     fn plant_files_with_unknown_keys_or_unphysical_values_are_refused_naming_the_key() {
         let e = format!("{:#}", parse_plant("[servo]\nbandwidth = 3\n").unwrap_err());
@@ -768,16 +773,12 @@ mod tests {
         assert_eq!(measured.samples.len(), rest.samples.len());
         // Same duration, to the round-off of subtracting the 5 s settling time.
         assert!((measured.report.t_end_secs - rest.report.t_end_secs).abs() < 1e-9);
-        let e = format!(
-            "{:#}",
-            simulate(&args(&format!(
-                "x track --actuation {} --start measured",
-                robot_data()
-                    .join("iser-2023/20230925_113825_tidy.csv")
-                    .display()
-            )))
-            .unwrap_err()
-        );
+        let e = refused(&format!(
+            "x track --actuation {} --start measured",
+            robot_data()
+                .join("iser-2023/20230925_113825_tidy.csv")
+                .display()
+        ));
         assert!(e.contains("--start measured"), "{e}");
     }
 
@@ -799,14 +800,10 @@ mod tests {
         assert!(run.report.effects.servo.is_none() && m.stiffness_scale == [1.0; 2]);
         assert!(run.report.rms.unwrap().distance_mm.is_finite());
         let adl = robot_data().join("adl_20231031_203004.csv");
-        let e = format!(
-            "{:#}",
-            simulate(&args(&format!(
-                "x track --attractor {} --start measured --rest-pose measured",
-                adl.display()
-            )))
-            .unwrap_err()
-        );
+        let e = refused(&format!(
+            "x track --attractor {} --start measured --rest-pose measured",
+            adl.display()
+        ));
         assert!(e.contains("--rest-pose measured"), "{e}");
     }
 
@@ -825,7 +822,7 @@ mod tests {
         assert!(b.samples < a.samples && b.samples > 100, "{b:?} vs {a:?}");
         assert!((a.distance_mm - b.distance_mm).abs() > 0.1);
         for bad in ["--rms-window 5", "--rms-window 74,0", "--rms-window 0,inf"] {
-            let e = format!("{:#}", simulate(&args(&line(bad))).unwrap_err());
+            let e = refused(&line(bad));
             assert!(e.contains("--rms-window"), "{bad}: {e}");
         }
     }
@@ -867,18 +864,14 @@ mod tests {
             "--nozzle-centre-mm 5,150",
             "--nozzle adl --nozzle-centre-mm 5",
         ] {
-            let e = format!("{:#}", simulate(&args(&line(bad))).unwrap_err());
+            let e = refused(&line(bad));
             assert!(e.contains("--nozzle"), "{bad}: {e}");
         }
         let tidy = robot_data().join("iser-2023/20230925_113825_tidy.csv");
-        let e = format!(
-            "{:#}",
-            simulate(&args(&format!(
-                "x track --actuation {} --nozzle adl",
-                tidy.display()
-            )))
-            .unwrap_err()
-        );
+        let e = refused(&format!(
+            "x track --actuation {} --nozzle adl",
+            tidy.display()
+        ));
         assert!(e.contains("--nozzle"), "{e}");
     }
 
@@ -892,30 +885,20 @@ mod tests {
             "curve,t_s,value_mm\nsetpoint_x,0,1\nsetpoint_z,1,2\n",
         )
         .unwrap();
-        let e = format!(
-            "{:#}",
-            simulate(&args(&format!("x track --attractor {}", long.display()))).unwrap_err()
-        );
+        let e = refused(&format!("x track --attractor {}", long.display()));
         assert!(e.contains("line 3") && e.contains("setpoint_z"), "{e}");
         let plant = dir.join("plant.toml");
         std::fs::write(&plant, "[servo]\ndead_time_secs = -1\n").unwrap();
         let tidy = robot_data().join("iser-2023/20230925_113825_tidy.csv");
-        let e = format!(
-            "{:#}",
-            simulate(&args(&format!(
-                "x track --actuation {} --plant {}",
-                tidy.display(),
-                plant.display()
-            )))
-            .unwrap_err()
-        );
+        let e = refused(&format!(
+            "x track --actuation {} --plant {}",
+            tidy.display(),
+            plant.display()
+        ));
         assert!(e.contains("servo.dead_time_secs"), "{e}");
         // A sys-id run has no twist command to replay.
         let sysid = robot_data().join("iser-2023/20230621_165020_tidy.csv");
-        let e = format!(
-            "{:#}",
-            simulate(&args(&format!("x track --actuation {}", sysid.display()))).unwrap_err()
-        );
+        let e = refused(&format!("x track --actuation {}", sysid.display()));
         assert!(e.contains("line 2") && e.contains("phi_goal_1_rad"), "{e}");
         let e = format!("{:#}", simulate(&args("x track")).unwrap_err());
         assert!(e.contains("--attractor"), "{e}");
