@@ -59,6 +59,17 @@ impl EndEffectorArg {
     }
 }
 
+/// `params` with `kg` more at the end effector's frame origin (the attachment's tip, or the
+/// platform's top without it): one payload of the summed mass at the mass-weighted centre.
+pub fn with_payload(mut params: HsaParams, kg: f64) -> HsaParams {
+    if kg > 0.0 {
+        let m = params.mpl_kg + kg;
+        params.cog_pl_m = params.cog_pl_m.map(|c| c * params.mpl_kg / m);
+        params.mpl_kg = m;
+    }
+    params
+}
+
 /// Where a tracking run starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -135,6 +146,10 @@ pub struct TrackArgs {
     /// track: end effector of the robot.
     #[arg(long, value_enum, default_value = "attachment")]
     pub end_effector: EndEffectorArg,
+    /// track: a payload at the end effector, kg (added to the attachment's 18 g; the plant and
+    /// the controller's model both carry it).
+    #[arg(long, value_name = "KG", default_value_t = 0.0)]
+    pub payload_kg: f64,
     /// track --attractor: where the robot starts.
     #[arg(long, value_enum, default_value = "rest")]
     pub start: StartArg,
@@ -264,6 +279,8 @@ pub struct TrackReport {
     pub effects: PlantEffects,
     /// End effector.
     pub end_effector: EndEffectorArg,
+    /// Payload at the end effector beyond the attachment, kg.
+    pub payload_kg: f64,
     /// Gains preset (attractor mode).
     pub gains: Option<GainsArg>,
     /// Where the robot started (attractor mode; an actuation replay starts at rest).
@@ -334,7 +351,10 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     }
     let mut effects = load_plant(&t.plant)?;
     let end_effector = t.end_effector;
-    let params = end_effector.params();
+    if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
+        bail!("--payload-kg {}: must be in [0, 1] kg", t.payload_kg);
+    }
+    let params = with_payload(end_effector.params(), t.payload_kg);
     let plant_name = t.plant.clone();
     let mut zero = |first: Option<[f64; 2]>| -> anyhow::Result<()> {
         if t.rest_pose == RestPoseArg::Measured {
@@ -401,6 +421,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     plant: plant_name,
                     effects,
                     end_effector,
+                    payload_kg: t.payload_kg,
                     gains: Some(args.gains),
                     start: t.start,
                     rest_pose: t.rest_pose,
@@ -448,6 +469,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     plant: plant_name,
                     effects,
                     end_effector,
+                    payload_kg: t.payload_kg,
                     gains: None,
                     start: StartArg::Rest,
                     rest_pose: t.rest_pose,
@@ -873,6 +895,40 @@ mod tests {
             tidy.display()
         ));
         assert!(e.contains("--nozzle"), "{e}");
+    }
+
+    #[test]
+    fn a_payload_at_the_end_effector_stretches_the_untwisted_robot_by_its_weight() {
+        let bare = HsaParams::fpu_without_end_effector();
+        let loaded = with_payload(bare.clone(), 0.2);
+        assert_eq!(loaded.mpl_kg, 0.2);
+        assert_eq!(loaded.cog_pl_m, [0.0, 0.0]);
+        let rest = |p: &HsaParams| {
+            softbci_core::sim::plant::Plant::new(p.clone(), PlantConfig::FAST)
+                .unwrap()
+                .steady_state(&Vec2::zeros())
+                .unwrap()
+                .pose
+                .y_m
+        };
+        // 0.2 kg × g acts on the axial strain through l = 59 mm, against the axial stiffness
+        // 2·S_a = 22.66 N: Δy = m g l² / (2 S_a) = 0.30 mm, within 10 % (the bending–shear
+        // coupling and the platform's geometry neglected).
+        let predicted = 0.2 * 9.81 * 0.059 * 0.059 / 22.658_898_76;
+        let dy = rest(&loaded) - rest(&bare);
+        assert!((dy / predicted - 1.0).abs() < 0.1, "{dy} vs {predicted}");
+        // With the attachment the masses add and the centre moves towards the tip.
+        let att = with_payload(HsaParams::fpu_with_end_effector(), 0.018);
+        assert!((att.mpl_kg - 0.036).abs() < 1e-15);
+        assert!((att.cog_pl_m[1] + 0.02137 / 2.0).abs() < 1e-12);
+        for bad in ["-0.1", "2", "NaN"] {
+            let tidy = robot_data().join("iser-2023/20230925_113825_tidy.csv");
+            let e = refused(&format!(
+                "x track --actuation {} --payload-kg={bad}",
+                tidy.display()
+            ));
+            assert!(e.contains("--payload-kg"), "{bad}: {e}");
+        }
     }
 
     #[test]
