@@ -20,8 +20,7 @@
 use super::SimError;
 use super::mismatch::ParamMismatch;
 use super::mocap::{Mocap, MocapConfig, MocapFrame};
-pub use super::plant::NoForce;
-use super::plant::{ExternalForce, Plant, PlantConfig};
+use super::plant::{ExternalForce, NoForce, Plant, PlantConfig};
 use super::servo::{Backlash, BacklashConfig, Servo, ServoConfig};
 use crate::control::{ControlInput, ImpedanceController};
 use crate::estimate::SavGolDerivative;
@@ -38,6 +37,14 @@ pub enum EffectsError {
         /// What is wrong with it.
         problem: &'static str,
     },
+}
+
+impl From<EffectsError> for SimError {
+    fn from(e: EffectsError) -> Self {
+        match e {
+            EffectsError::Invalid { key, .. } => SimError::BadConfig { field: key },
+        }
+    }
 }
 
 /// How the simulated plant differs from the controller's model (every effect off by default).
@@ -152,9 +159,7 @@ impl PlantEffects {
                 m.sigma_sh_eq_offset[j] += r.x / l;
                 m.sigma_a_eq_offset[j] += r.y / l;
             }
-            out.validate().map_err(|e| match e {
-                EffectsError::Invalid { key, .. } => SimError::BadConfig { field: key },
-            })?;
+            out.validate()?;
         }
         Ok((out, miss))
     }
@@ -183,9 +188,7 @@ impl EffectPlant {
         config: PlantConfig,
         effects: &PlantEffects,
     ) -> Result<Self, SimError> {
-        effects.validate().map_err(|e| match e {
-            EffectsError::Invalid { key, .. } => SimError::BadConfig { field: key },
-        })?;
+        effects.validate()?;
         let plant = Plant::new(effects.plant_params(nominal), config)?;
         Ok(Self {
             plant,
@@ -411,21 +414,42 @@ pub fn track_attractor(
 
 /// Something the end effector can touch: its force acts on the plant during each step (as an
 /// [`ExternalForce`]), and its own state (a friction anchor, a nozzle that sprang back) moves
-/// after the step from the end effector's position and velocity there.
+/// after the step, from the plant's state there (read only by environments that have state).
 pub trait Environment: ExternalForce {
     /// Advances the environment's state after a plant step.
-    fn after_step(&mut self, p_m: &Vec2, v_m_per_s: &Vec2);
+    fn after_step(&mut self, plant: &Plant);
 }
 
 impl Environment for NoForce {
-    fn after_step(&mut self, _: &Vec2, _: &Vec2) {}
+    fn after_step(&mut self, _: &Plant) {}
+}
+
+/// An environment that may be absent: none is [`NoForce`].
+#[derive(Debug, Clone, Copy)]
+pub struct Optional<E>(pub Option<E>);
+
+impl<E: ExternalForce> ExternalForce for Optional<E> {
+    fn generalized_force(&self, model: &HsaModel, q: &Vec3, q_dot: &Vec3) -> Vec3 {
+        self.0
+            .as_ref()
+            .map_or_else(Vec3::zeros, |e| e.generalized_force(model, q, q_dot))
+    }
+}
+
+impl<E: Environment> Environment for Optional<E> {
+    fn after_step(&mut self, plant: &Plant) {
+        if let Some(e) = &mut self.0 {
+            e.after_step(plant);
+        }
+    }
 }
 
 /// [`track_attractor`] for a plant that is not at rest (as after [`settle_at`]), with the
 /// controller's last twist command `phi0_rad` (its warm start), and the end effector in
-/// `environment` (a push button, say; [`NoForce`] for none): the plant steps with its force, and
-/// the environment moves on after each control interval. The attractor is read at the run's own
-/// time `k / control_rate_hz` from 0; sample times are the plant's clock.
+/// `environment` (a push button, say; [`NoForce`] or an empty [`Optional`] for none): the plant
+/// steps with its force, and the environment moves on after each control interval. The attractor
+/// is read at the run's own time `k / control_rate_hz` from 0; sample times are the plant's
+/// clock.
 ///
 /// # Errors
 /// The controller's or the plant's errors.
@@ -498,9 +522,7 @@ pub fn track_attractor_in<E: Environment>(
         out.push(sample(plant, phi, Some(p_des)));
         if k < n {
             plant.step_with_force(&phi, dt, &*environment)?;
-            let p = plant.plant().ee_pose().position();
-            let v = plant.plant().ee_velocity();
-            environment.after_step(&p, &Vec2::new(v[0], v[1]));
+            environment.after_step(plant.plant());
         }
     }
     Ok(out)
@@ -518,14 +540,15 @@ pub fn twist_for_position(plant: &EffectPlant, position_m: Vec2) -> Result<(Vec2
     let hi = Vec2::from(p.model().params().phi_max_rad);
     let at = |phi: &Vec2| -> Result<Vec2, SimError> { Ok(p.steady_state(phi)?.pose.position()) };
     let mut phi = hi * 0.5;
-    let mut r = position_m - at(&phi)?;
+    let mut here = at(&phi)?;
+    let mut r = position_m - here;
     for _ in 0..30 {
         let h = 1e-4;
         let mut j = Mat2::zeros();
         for c in 0..2 {
             let mut d = phi;
             d[c] += h;
-            j.set_column(c, &((at(&d)? - at(&phi)?) / h));
+            j.set_column(c, &((at(&d)? - here) / h));
         }
         // Levenberg-damped step, then projected onto the box.
         let a = j.transpose() * j + Mat2::identity() * 1e-9;
@@ -533,11 +556,13 @@ pub fn twist_for_position(plant: &EffectPlant, position_m: Vec2) -> Result<(Vec2
             break;
         };
         let next = (phi + step).zip_map(&hi, |v, m| v.clamp(0.0, m));
-        let r_next = position_m - at(&next)?;
+        let there = at(&next)?;
+        let r_next = position_m - there;
         if r_next.norm() >= r.norm() - 1e-12 {
             break;
         }
         phi = next;
+        here = there;
         r = r_next;
         if r.norm() < 1e-7 {
             break;

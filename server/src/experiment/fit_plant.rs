@@ -164,7 +164,7 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
 pub fn replay_rms_m(run: &TidyRun, effects: &PlantEffects) -> anyhow::Result<f64> {
     let params = HsaParams::fpu_without_end_effector();
     let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
-    let (_, rms) = super::track::replay_tidy(run, &mut plant)?;
+    let (_, rms) = super::track::replay_tidy(run, &mut plant, None)?;
     let Some(rms) = rms else {
         bail!("the run has no measured pose");
     };

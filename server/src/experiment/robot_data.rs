@@ -113,6 +113,13 @@ impl LongCurves {
         self.curves.get(name).map(Vec::as_slice)
     }
 
+    /// The first vertex of `endeffector_x` and of `endeffector_y` (mm as m, base frame), if
+    /// the file has both: where the measured end effector was when the file starts.
+    pub fn first_end_effector(&self) -> Option<[f64; 2]> {
+        let first = |name: &str| self.curve(name).and_then(|c| c.first()).map(|v| v.1);
+        Some([first("endeffector_x")?, first("endeffector_y")?])
+    }
+
     /// The trajectory a controller follows: `attractor_x/y` if present, else `setpoint_x/y`;
     /// returns its name stem and the two curves.
     ///

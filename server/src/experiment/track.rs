@@ -29,7 +29,7 @@ use softbci_core::control::{ControllerConfig, ImpedanceController, ImpedanceGain
 use softbci_core::experiment::adl::{ButtonConfig, PushButton};
 use softbci_core::model::{HsaParams, Vec2};
 use softbci_core::sim::effects::{
-    EffectPlant, NoForce, PlantEffects, TrackSample, replay_actuation, settle_at,
+    EffectPlant, Optional, PlantEffects, TrackSample, replay_actuation, settle_at,
     track_attractor_in, twist_for_position,
 };
 use softbci_core::sim::plant::PlantConfig;
@@ -374,12 +374,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             if t.rest_pose == RestPoseArg::Measured && t.start == StartArg::Measured {
                 bail!("--rest-pose measured is for a run that began at rest, not --start measured");
             }
-            let first = |name: &str| curves.curve(name).and_then(|c| c.first()).map(|v| v.1);
-            zero(
-                first("endeffector_x")
-                    .zip(first("endeffector_y"))
-                    .map(|(x, y)| [x, y]),
-            )?;
+            zero(curves.first_end_effector())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (stem, _, _) = curves.target()?;
             let rate = 50.0;
@@ -447,17 +442,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             let run = TidyRun::read(path)?;
             zero(run.ee_m.first().copied().flatten())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
-            let (samples, mut rms) = replay_tidy(&run, &mut plant)?;
-            if let Some([a, b]) = window {
-                let (mut dx, mut dy) = (Vec::new(), Vec::new());
-                for (s, m) in samples.iter().zip(&run.ee_m) {
-                    if let (Some(m), true) = (m, (a..=b).contains(&s.t_secs)) {
-                        dx.push(s.ee.x_m - m[0]);
-                        dy.push(s.ee.y_m - m[1]);
-                    }
-                }
-                rms = RmsError::of(&dx, &dy);
-            }
+            let (samples, rms) = replay_tidy(&run, &mut plant, window)?;
             let t0 = run.t_secs[0];
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
@@ -492,18 +477,21 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
 }
 
 /// Drives `plant` open loop from rest by the run's twist commands (each held over its row);
-/// returns the trace and the RMS distance to the run's measured pose (None without one).
+/// returns the trace and the RMS distance to the run's measured pose at the rows inside
+/// `window` if given (None without one).
 ///
 /// # Errors
 /// A failed simulation.
 pub fn replay_tidy(
     run: &TidyRun,
     plant: &mut EffectPlant,
+    window: Option<[f64; 2]>,
 ) -> anyhow::Result<(Vec<TrackSample>, Option<RmsError>)> {
     let samples = replay_actuation(plant, &run.rows())?;
     let (mut dx, mut dy) = (Vec::new(), Vec::new());
     for (s, m) in samples.iter().zip(&run.ee_m) {
-        if let Some(m) = m {
+        let inside = window.is_none_or(|[a, b]| (a..=b).contains(&s.t_secs));
+        if let (Some(m), true) = (m, inside) {
             dx.push(s.ee.x_m - m[0]);
             dy.push(s.ee.y_m - m[1]);
         }
@@ -545,37 +533,26 @@ pub fn follow_attractor(
     let phi0 = match start {
         StartArg::Rest => Vec2::zeros(),
         StartArg::Measured => {
-            let first = |name: &str| curves.curve(name).and_then(|c| c.first()).map(|v| v.1);
-            let (Some(x), Some(y)) = (first("endeffector_x"), first("endeffector_y")) else {
+            let Some(first) = curves.first_end_effector() else {
                 bail!("--start measured: the file has no endeffector_x/y curve");
             };
-            let (phi, _) = twist_for_position(plant, Vec2::new(x, y))?;
+            let (phi, _) = twist_for_position(plant, Vec2::from(first))?;
             settle_at(plant, &phi, SETTLE_SECS)?;
             phi
         }
     };
     let t0 = plant.time_secs();
     let target = |s: f64| Vec2::new(interpolate(cx, s), interpolate(cy, s));
-    let mut samples = match nozzle {
-        None => track_attractor_in(
-            plant,
-            &controller,
-            &target,
-            t_end,
-            rate_hz,
-            phi0,
-            &mut NoForce,
-        )?,
-        Some(b) => track_attractor_in(
-            plant,
-            &controller,
-            &target,
-            t_end,
-            rate_hz,
-            phi0,
-            &mut PushButton::new(b)?,
-        )?,
-    };
+    let mut nozzle = Optional(nozzle.map(PushButton::new).transpose()?);
+    let mut samples = track_attractor_in(
+        plant,
+        &controller,
+        &target,
+        t_end,
+        rate_hz,
+        phi0,
+        &mut nozzle,
+    )?;
     for s in &mut samples {
         s.t_secs -= t0;
     }

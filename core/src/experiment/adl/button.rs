@@ -165,8 +165,9 @@ impl PushButton {
 }
 
 impl crate::sim::effects::Environment for PushButton {
-    fn after_step(&mut self, p_m: &Vec2, v_m_per_s: &Vec2) {
-        PushButton::after_step(self, p_m, v_m_per_s);
+    fn after_step(&mut self, plant: &crate::sim::plant::Plant) {
+        let (p, v) = planar(&plant.ee_pose(), &plant.ee_velocity());
+        PushButton::after_step(self, &p, &v);
     }
 }
 
