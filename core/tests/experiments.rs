@@ -263,6 +263,7 @@ fn mismatched_plant() -> PlantEffects {
             ..ServoConfig::default()
         }),
         mocap: None,
+        calibration: None,
     }
 }
 

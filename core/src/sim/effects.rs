@@ -64,10 +64,39 @@ pub struct PlantEffects {
     /// Motion capture (None: the controller sees the exact state).
     #[cfg_attr(feature = "serde", serde(default))]
     pub mocap: Option<MocapConfig>,
+    /// How a replay of a logged run calibrates this plant (None: it does not).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub calibration: Option<Calibration>,
+}
+
+/// Where the plant's rest pose comes from when it replays a logged run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum RestPose {
+    /// The plant's own: its parameters and rest-strain offsets.
+    #[default]
+    Plant,
+    /// The run's first measured pose, taken as its zero ([`PlantEffects::zeroed_at_rest`]), for
+    /// a run that began at rest: the rods' rest length differs by about ±1 % from run to run
+    /// (σ_a,eq 0.986–1.018 in the 2023 logbook), more than a fit can place once for all runs.
+    /// The rest offsets of the file then serve where no pose is measured (the live console).
+    Measured,
+}
+
+/// How a replay calibrates the plant against the run it replays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Calibration {
+    /// The rest pose of a replay.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub rest_pose: RestPose,
 }
 
 impl PlantEffects {
-    /// True if no effect is on.
+    /// True if no effect is on (a [`Calibration`] alone leaves the plant nominal: it acts only
+    /// in a replay with a measured pose, and zeroing moves the rest offsets).
     pub fn is_nominal(&self) -> bool {
         self.mismatch.is_none_or(|m| m.is_neutral())
             && self.backlash.is_none()
@@ -128,6 +157,11 @@ impl PlantEffects {
             Some(m) => m.apply(nominal),
             None => nominal.clone(),
         }
+    }
+
+    /// The rest pose a replay asks of these effects ([`RestPose::Plant`] without a calibration).
+    pub fn rest_pose(&self) -> RestPose {
+        self.calibration.map_or(RestPose::Plant, |c| c.rest_pose)
     }
 
     /// These effects with the rest shear and axial strain offsets (both rods alike) moved so

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde::Serialize;
 use softbci_core::control::ImpedanceGains;
-use softbci_core::model::HsaParams;
-use softbci_core::sim::effects::{EffectPlant, PlantEffects};
+use softbci_core::model::{HsaParams, Vec2};
+use softbci_core::sim::effects::{Calibration, EffectPlant, PlantEffects, RestPose};
 use softbci_core::sim::mismatch::ParamMismatch;
 use softbci_core::sim::plant::PlantConfig;
 use softbci_core::sim::servo::{BacklashConfig, DYNAMIXEL_TICKS_PER_REV, ServoConfig};
@@ -109,6 +109,7 @@ fn base_effects() -> PlantEffects {
         backlash: Some(BacklashConfig { play_rad: [0.0; 2] }),
         mismatch: Some(ParamMismatch::default()),
         mocap: None,
+        calibration: None,
     }
 }
 
@@ -157,18 +158,60 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
     e
 }
 
-/// RMS distance (m) of the replay of `run` on the plant `effects` to its measured pose.
+/// The plant a replay of `run` on `effects` uses, as `softbci experiment track --actuation`
+/// with `--rest-pose auto`: zeroed at the run's first measured pose if `effects` ask for it.
+///
+/// # Errors
+/// A zero the plant cannot reach.
+pub fn replay_effects(run: &TidyRun, effects: &PlantEffects) -> anyhow::Result<PlantEffects> {
+    let params = HsaParams::fpu_without_end_effector();
+    let first = run.ee_m.first().copied().flatten();
+    Ok(
+        match super::track::RestPoseArg::Auto.zero_at(effects, true, first)? {
+            Some(p) => effects.zeroed_at_rest(&params, Vec2::from(p))?.0,
+            None => *effects,
+        },
+    )
+}
+
+/// RMS distance (m) of the replay of `run` on the plant `effects` to its measured pose (zeroed
+/// at its first pose if `effects` ask for it, [`replay_effects`]).
 ///
 /// # Errors
 /// A failed simulation, or a run without measured poses.
 pub fn replay_rms_m(run: &TidyRun, effects: &PlantEffects) -> anyhow::Result<f64> {
     let params = HsaParams::fpu_without_end_effector();
-    let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
+    let effects = replay_effects(run, effects)?;
+    let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
     let (_, rms) = super::track::replay_tidy(run, &mut plant, None)?;
     let Some(rms) = rms else {
         bail!("the run has no measured pose");
     };
     Ok(rms.distance_mm * 1e-3)
+}
+
+/// `effects` with the rest shear and axial strain offsets of their zeros at the first measured
+/// poses of `runs`, averaged (the robot's mean rest pose over those runs): the rest offsets of a
+/// plant that zeroes every replay, for where no pose is measured (a closed loop, the console).
+///
+/// # Errors
+/// A zero the plant cannot reach.
+pub fn mean_zero(effects: &PlantEffects, runs: &[&TidyRun]) -> anyhow::Result<PlantEffects> {
+    let (mut sh, mut ax, mut n) = (0.0, 0.0, 0usize);
+    for r in runs {
+        if let Some(m) = replay_effects(r, effects)?.mismatch {
+            sh += m.sigma_sh_eq_offset[0];
+            ax += m.sigma_a_eq_offset[0];
+            n += 1;
+        }
+    }
+    let mut out = *effects;
+    if n > 0 {
+        let m = out.mismatch.get_or_insert_with(ParamMismatch::default);
+        m.sigma_sh_eq_offset = [sh / n as f64; 2];
+        m.sigma_a_eq_offset = [ax / n as f64; 2];
+    }
+    Ok(out)
 }
 
 /// RMS distance (m) between the measured end effector of a BMI-study run and the plant
@@ -255,18 +298,82 @@ pub struct PlantFit {
     pub evaluations: usize,
 }
 
-/// Fits the parameters `bounds` to `train` (coordinate-wise golden section, `sweeps` passes,
-/// `evals` per coordinate); returns the parameter values and the report.
+/// When `fit-plant` zeroes a replay at its run's first measured pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitZero {
+    /// Never: one rest pose for all runs, fitted; the file has no `[calibration]`.
+    None,
+    /// After the fit: fitted as `none` (one rest pose for all runs, its offsets fitted), and the
+    /// file asks a replay to be zeroed at its own first pose (`[calibration] rest_pose =
+    /// "measured"`; the fitted offsets serve where no pose is measured).
+    After,
+    /// During the fit too: every replay zeroed at its first pose, the rest offsets the mean of
+    /// the training runs' zeros (not fitted), and the file asks for the zero.
+    During,
+}
+
+/// The rest-strain offsets, which a plant that zeroes every replay takes from the zeros
+/// ([`mean_zero`]) instead of fitting them.
+pub const ZERO_SET: [&str; 2] = ["mismatch.sigma_a_eq_offset", "mismatch.sigma_sh_eq_offset"];
+
+/// The plant of the values `x` of `bounds` for a fit with rest pose `rest_pose`: with
+/// [`RestPose::Measured`] it zeroes every replay at its first pose (`[calibration]`), and its
+/// rest offsets are the mean of the zeros of `train`.
 ///
 /// # Errors
-/// A failed replay.
+/// A zero the plant cannot reach.
+pub fn fitted_effects(
+    bounds: &[Bound],
+    x: &[f64],
+    rest_pose: RestPose,
+    train: &[&TidyRun],
+) -> anyhow::Result<PlantEffects> {
+    let mut e = effects_of(bounds, x);
+    if rest_pose == RestPose::Measured {
+        e.calibration = Some(Calibration { rest_pose });
+        e = mean_zero(&e, train)?;
+    }
+    Ok(e)
+}
+
+/// How [`fit`] searches: coordinate-wise golden section over each parameter's bounds, then over
+/// a narrow bracket around the value found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Search {
+    /// Passes over the parameters, each coordinate over its whole bounds.
+    pub sweeps: usize,
+    /// Passes after those, each coordinate over ±[`POLISH_WIDTH`] of its bounds' span around
+    /// its value (clipped to the bounds).
+    pub polish: usize,
+    /// Objective evaluations per coordinate and pass (8 narrow a bracket to 5.6 % of it).
+    pub evals: usize,
+}
+
+/// The half-width of a polish bracket, as a fraction of the parameter's bounds' span: about
+/// the resolution of an 8-evaluation golden section over the whole span (0.618⁶ ≈ 5.6 %).
+pub const POLISH_WIDTH: f64 = 0.05;
+
+/// Fits the parameters `bounds` to `train` as `search` says, each replay zeroed at its first
+/// pose if `rest_pose` is [`RestPose::Measured`]; returns the parameter values and the report.
+///
+/// # Errors
+/// A failed replay, or a fitted rest offset with `rest_pose` measured (the zeros set them).
 pub fn fit(
     bounds: &[Bound],
     train: &[&TidyRun],
     closed_loop: Option<&LongCurves>,
-    sweeps: usize,
-    evals: usize,
+    rest_pose: RestPose,
+    search: Search,
 ) -> anyhow::Result<(Vec<f64>, PlantFit)> {
+    if rest_pose == RestPose::Measured
+        && let Some(b) = bounds.iter().find(|b| ZERO_SET.contains(&b.key))
+    {
+        bail!(
+            "--fit-params: {} is set by the runs' zeros with --fit-zero during",
+            b.key
+        );
+    }
     let runs = train.len() + usize::from(closed_loop.is_some());
     let mean_rms = |e: &PlantEffects| -> anyhow::Result<f64> {
         let mut s = 0.0;
@@ -281,20 +388,26 @@ pub fn fit(
     let mut count = 0usize;
     let mut objective = |x: &[f64]| -> anyhow::Result<f64> {
         count += 1;
-        mean_rms(&effects_of(bounds, x))
+        mean_rms(&fitted_effects(bounds, x, rest_pose, train)?)
     };
     let nominal = mean_rms(&PlantEffects::default())?;
     let mut x: Vec<f64> = bounds.iter().map(|b| b.start).collect();
     let mut fx = objective(&x)?;
-    for _ in 0..sweeps {
+    for pass in 0..search.sweeps + search.polish {
         for (i, b) in bounds.iter().enumerate() {
+            let (lo, hi) = if pass < search.sweeps {
+                (b.lo, b.hi)
+            } else {
+                let w = POLISH_WIDTH * (b.hi - b.lo);
+                ((x[i] - w).max(b.lo), (x[i] + w).min(b.hi))
+            };
             let xs = x.clone();
             let mut f1 = |v: f64| {
                 let mut y = xs.clone();
                 y[i] = v;
                 objective(&y)
             };
-            let (v, fv) = golden(&mut f1, b.lo, b.hi, evals, x[i], fx)?;
+            let (v, fv) = golden(&mut f1, lo, hi, search.evals, x[i], fx)?;
             x[i] = v;
             fx = fv;
         }
@@ -324,6 +437,9 @@ pub struct RunFit {
     pub nominal_rms_mm: f64,
     /// Fitted plant, mm.
     pub fitted_rms_mm: f64,
+    /// The nominal plant given the same zero as the fitted one (None if the fitted plant does
+    /// not zero the run), mm.
+    pub nominal_zeroed_rms_mm: Option<f64>,
 }
 
 /// `report.json` of `fit-plant`.
@@ -395,15 +511,38 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("--fit-closed-loop {path}"))?,
         )),
     };
-    let bounds = bounds_of(&t.fit_params)?;
+    let rest_pose = match t.fit_zero {
+        FitZero::None | FitZero::After => RestPose::Plant,
+        FitZero::During => RestPose::Measured,
+    };
+    let mut names = t.fit_params.clone();
+    if rest_pose == RestPose::Measured && t.fit_params == DEFAULT_FIT_PARAMS.map(String::from) {
+        names.retain(|n| !ZERO_SET.contains(&n.as_str()));
+        println!("the rest offsets are the mean of the training runs' zeros (--fit-zero during)");
+    }
+    let bounds = bounds_of(&names)?;
     let (x, fit_report) = fit(
         &bounds,
         &train,
         closed_loop.as_ref().map(|(_, c)| c),
-        t.fit_sweeps,
-        8,
+        rest_pose,
+        Search {
+            sweeps: t.fit_sweeps,
+            polish: t.fit_polish,
+            evals: 8,
+        },
     )?;
-    let effects = effects_of(&bounds, &x);
+    let mut effects = fitted_effects(&bounds, &x, rest_pose, &train)?;
+    if t.fit_zero == FitZero::After {
+        effects.calibration = Some(Calibration {
+            rest_pose: RestPose::Measured,
+        });
+    }
+    let zeroed = effects.rest_pose();
+    let nominal_zeroed = PlantEffects {
+        calibration: Some(Calibration { rest_pose: zeroed }),
+        ..PlantEffects::default()
+    };
     let mut per_run = Vec::new();
     for (id, r) in &runs {
         per_run.push(RunFit {
@@ -411,6 +550,10 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             held_out: *id == t.holdout,
             nominal_rms_mm: replay_rms_m(r, &PlantEffects::default())? * 1e3,
             fitted_rms_mm: replay_rms_m(r, &effects)? * 1e3,
+            nominal_zeroed_rms_mm: match zeroed {
+                RestPose::Plant => None,
+                RestPose::Measured => Some(replay_rms_m(r, &nominal_zeroed)? * 1e3),
+            },
         });
     }
     if let Some((path, c)) = &closed_loop {
@@ -419,24 +562,32 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             held_out: false,
             nominal_rms_mm: closed_loop_rms_m(c, &PlantEffects::default())? * 1e3,
             fitted_rms_mm: closed_loop_rms_m(c, &effects)? * 1e3,
+            nominal_zeroed_rms_mm: None,
         });
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let header = format!(
         "# Fitted by `softbci experiment fit-plant` to the iser-2023 closed-loop runs except {} \
-         (held out){}; see docs/plant.md.\n",
+         (held out){}{}; see docs/plant.md.\n",
         t.holdout,
         closed_loop.as_ref().map_or(String::new(), |(p, _)| format!(
             " and the closed loop of {p}"
-        ))
+        )),
+        match t.fit_zero {
+            FitZero::None => "",
+            FitZero::After => "; a replay is zeroed at its run's first pose",
+            FitZero::During => {
+                ", each replay zeroed at its first pose (the rest offsets: the mean of the zeros)"
+            }
+        }
     );
     let toml_text = header + &toml::to_string(&effects)?;
     let plant_path = args.out.join("plant-fitted.toml");
     std::fs::write(&plant_path, &toml_text)
         .with_context(|| format!("writing {}", plant_path.display()))?;
     let report = FitPlantReport {
-        schema: "softbci.fit-plant.v2",
+        schema: "softbci.fit-plant.v3",
         fit: fit_report,
         runs: per_run,
     };
@@ -446,11 +597,14 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     )?;
     for r in &report.runs {
         println!(
-            "{}{}: nominal {:.2} mm, fitted {:.2} mm",
+            "{}{}: nominal {:.2} mm, fitted {:.2} mm{}",
             r.run,
             if r.held_out { " (held out)" } else { "" },
             r.nominal_rms_mm,
-            r.fitted_rms_mm
+            r.fitted_rms_mm,
+            r.nominal_zeroed_rms_mm.map_or(String::new(), |z| format!(
+                " (nominal with the same zero {z:.2} mm)"
+            ))
         );
     }
     for (k, v) in &report.fit.parameters {
@@ -466,7 +620,15 @@ mod tests {
 
     use super::*;
 
-    /// A synthetic run: a staircase of twist commands replayed on a known plant.
+    fn search(sweeps: usize, evals: usize) -> Search {
+        Search {
+            sweeps,
+            polish: 0,
+            evals,
+        }
+    }
+
+    /// A synthetic run: a staircase of twist commands replayed on a known plant, from rest.
     fn synthetic(truth: &PlantEffects) -> TidyRun {
         let mut t_secs = Vec::new();
         let mut phi_rad = Vec::new();
@@ -482,6 +644,8 @@ mod tests {
         };
         let params = HsaParams::fpu_without_end_effector();
         let mut plant = EffectPlant::new(&params, PlantConfig::FAST, truth).unwrap();
+        // A real run begins with the robot resting under gravity, not at q = 0.
+        plant.step(&Vec2::zeros(), 2.0).unwrap();
         let rows = run.rows();
         run.ee_m = replay_actuation(&mut plant, &rows)
             .unwrap()
@@ -505,7 +669,7 @@ mod tests {
         let bounds = bounds_of(&names).unwrap();
         let truth_x = [0.0, 40.0, 0.0, 1.1, 0.01, 0.95, -0.015];
         let run = synthetic(&effects_of(&bounds, &truth_x));
-        let (x, report) = fit(&bounds, &[&run], None, 5, 12).unwrap();
+        let (x, report) = fit(&bounds, &[&run], None, RestPose::Plant, search(5, 12)).unwrap();
         assert!(
             report.fitted_train_rms_mm < 0.2 * report.nominal_train_rms_mm,
             "{report:?}"
@@ -514,6 +678,42 @@ mod tests {
         assert!((x[4] - 0.01).abs() < 0.003, "rest strain {}", x[4]);
         assert!((x[5] - 0.95).abs() < 0.02, "elongation coupling {}", x[5]);
         assert!((x[6] + 0.015).abs() < 0.003, "rest shear {}", x[6]);
+    }
+
+    #[test]
+    fn a_fit_that_zeroes_each_replay_recovers_the_stiffness_of_runs_with_different_rest_lengths() {
+        // Two runs of one robot whose rest length differs by 1.5 % (as from run to run in 2023):
+        // one rest offset cannot serve both, the zero of each run can.
+        let names = ["mismatch.stiffness_scale", "mismatch.elongation_scale"];
+        let bounds = bounds_of(&names).unwrap();
+        let all = bounds_of(&[names[0], names[1], "mismatch.sigma_a_eq_offset"]).unwrap();
+        let runs: Vec<TidyRun> = [0.01, -0.005]
+            .iter()
+            .map(|&sa| synthetic(&effects_of(&all, &[1.1, 0.95, sa])))
+            .collect();
+        let train: Vec<&TidyRun> = runs.iter().collect();
+        let (x, zeroed) = fit(&bounds, &train, None, RestPose::Measured, search(4, 12)).unwrap();
+        assert!((x[0] - 1.1).abs() < 0.03, "stiffness scale {}", x[0]);
+        assert!((x[1] - 0.95).abs() < 0.02, "elongation coupling {}", x[1]);
+        assert!(zeroed.fitted_train_rms_mm < 0.1, "{zeroed:?}");
+        // The file's rest offset is the mean of the two zeros, and it asks for the zero.
+        let e = fitted_effects(&bounds, &x, RestPose::Measured, &train).unwrap();
+        let m = e.mismatch.unwrap();
+        assert!((m.sigma_a_eq_offset[0] - 0.0025).abs() < 0.001, "{m:?}");
+        assert_eq!(e.rest_pose(), RestPose::Measured);
+        // Fitting one rest offset for both runs instead leaves each about 0.5 mm off.
+        let (_, one) = fit(&all, &train, None, RestPose::Plant, search(4, 12)).unwrap();
+        assert!(
+            one.fitted_train_rms_mm > 3.0 * zeroed.fitted_train_rms_mm
+                && one.fitted_train_rms_mm > 0.3,
+            "{one:?} vs {zeroed:?}"
+        );
+        let e = fit(&all, &train, None, RestPose::Measured, search(1, 4)).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("sigma_a_eq_offset is set by the runs' zeros"),
+            "{e}"
+        );
     }
 
     #[test]

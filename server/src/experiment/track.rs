@@ -13,7 +13,9 @@
 //! starts at rest (q = q̇ = 0, φ = 0), or with `--start measured` (attractor mode) at rest where
 //! the file's first measured end-effector point is, for a run logged mid-session. `--nozzle adl`
 //! puts the ADL experiment's push button in the way; `--rest-pose measured` zeroes the plant at
-//! the file's first pose; `--rms-window` restricts the RMS to part of the run.
+//! the file's first pose (`auto`, the default, does so for an open-loop replay when the plant
+//! file's `[calibration]` asks, as the fitted plant's does); `--rms-window` restricts the RMS to
+//! part of the run.
 //! `--end-effector none` is the robot without the 25 mm
 //! attachment, whose end effector is the platform's top surface (the iser-2023 runs).
 //!
@@ -29,7 +31,7 @@ use softbci_core::control::{ControllerConfig, ImpedanceController, ImpedanceGain
 use softbci_core::experiment::adl::{ButtonConfig, PushButton};
 use softbci_core::model::{HsaParams, Vec2};
 use softbci_core::sim::effects::{
-    EffectPlant, Optional, PlantEffects, TrackSample, replay_actuation, settle_at,
+    EffectPlant, Optional, PlantEffects, RestPose, TrackSample, replay_actuation, settle_at,
     track_attractor_in, twist_for_position,
 };
 use softbci_core::sim::plant::PlantConfig;
@@ -86,12 +88,40 @@ pub enum StartArg {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RestPoseArg {
+    /// What the plant file's `[calibration] rest_pose` asks, for an open-loop replay
+    /// (`--actuation`, whose runs begin at rest) whose first row has a measured pose; the
+    /// plant's own otherwise (a long-format file does not say whether its run began at rest).
+    Auto,
     /// The plant's own (its parameters and rest-strain offsets).
     Plant,
     /// The file's first measured pose, taken as the run's zero: the plant's rest shear and axial
     /// strain offsets are moved so the untwisted robot rests there (a run that began at rest;
     /// the rest length differs by about ±1 % from run to run).
     Measured,
+}
+
+impl RestPoseArg {
+    /// The pose to zero the plant at, given the plant `effects`, whether this is an open-loop
+    /// replay, and the file's first measured pose: None for the plant's own rest pose.
+    ///
+    /// # Errors
+    /// `measured` without a first measured pose.
+    pub fn zero_at(
+        self,
+        effects: &PlantEffects,
+        open_loop: bool,
+        first: Option<[f64; 2]>,
+    ) -> anyhow::Result<Option<[f64; 2]>> {
+        Ok(match self {
+            Self::Plant => None,
+            Self::Auto if !(open_loop && effects.rest_pose() == RestPose::Measured) => None,
+            Self::Auto => first,
+            Self::Measured => Some(
+                first
+                    .context("--rest-pose measured: the file has no measured pose at its start")?,
+            ),
+        })
+    }
 }
 
 /// A nozzle for the end effector to press in a tracking run.
@@ -165,8 +195,9 @@ pub struct TrackArgs {
     #[arg(long, value_name = "START,END", value_delimiter = ',')]
     pub rms_window: Option<Vec<f64>>,
     /// track: the robot's rest pose: the plant's own, or the file's first measured pose (the
-    /// run's zero; for a run that began at rest).
-    #[arg(long, value_enum, default_value = "plant")]
+    /// run's zero; for a run that began at rest); `auto` does what the plant file's
+    /// `[calibration]` asks for an open-loop replay.
+    #[arg(long, value_enum, default_value = "auto")]
     pub rest_pose: RestPoseArg,
     /// fit-plant: the folder of the iser-2023 tidy runs.
     #[arg(
@@ -181,6 +212,10 @@ pub struct TrackArgs {
     /// fit-plant: coordinate-search passes over the parameters.
     #[arg(long, value_name = "N", default_value_t = 3)]
     pub fit_sweeps: usize,
+    /// fit-plant: passes after those over a narrow bracket around each value (±5 % of its
+    /// bounds' span), to resolve it finer than the coarse passes do.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub fit_polish: usize,
     /// fit-plant: a BMI-study run (long format, with the end-effector attachment) whose
     /// attractor the fitted plant also follows in closed loop, counted as one more run of the
     /// objective; `none` fits the iser-2023 replays alone.
@@ -190,6 +225,10 @@ pub struct TrackArgs {
         default_value = "../shared/data/robot/privileged_20231030_181558.csv"
     )]
     pub fit_closed_loop: String,
+    /// fit-plant: when a replay is zeroed at its run's first measured pose: `none`, `after` the
+    /// fit (the written file asks for it), or `during` the fit as well.
+    #[arg(long, value_enum, default_value = "after")]
+    pub fit_zero: super::fit_plant::FitZero,
     /// fit-plant: the parameters fitted, comma-separated plant-file keys (`[0]`/`[1]` for one
     /// rod, no index for both alike); see docs/plant.md for the list and bounds.
     #[arg(
@@ -285,9 +324,11 @@ pub struct TrackReport {
     pub gains: Option<GainsArg>,
     /// Where the robot started (attractor mode; an actuation replay starts at rest).
     pub start: StartArg,
-    /// The rest pose: the plant's own, or the file's first measured pose (`effects` then holds
-    /// the moved rest-strain offsets).
+    /// The rest pose used: `plant` (its own) or `measured` (the file's first measured pose;
+    /// `effects` then holds the moved rest-strain offsets).
     pub rest_pose: RestPoseArg,
+    /// The `--rest-pose` asked for (`auto`: the plant file's calibration decided).
+    pub rest_pose_option: RestPoseArg,
     /// Control rate (attractor mode) or mean row rate (actuation), Hz.
     pub rate_hz: f64,
     /// First sample time, s.
@@ -356,15 +397,14 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     }
     let params = with_payload(end_effector.params(), t.payload_kg);
     let plant_name = t.plant.clone();
-    let mut zero = |first: Option<[f64; 2]>| -> anyhow::Result<()> {
-        if t.rest_pose == RestPoseArg::Measured {
-            let Some(p) = first else {
-                bail!("--rest-pose measured: the file has no measured pose at its start");
-            };
+    let mut rest_pose = RestPoseArg::Plant;
+    let mut zero = |open_loop: bool, first: Option<[f64; 2]>| -> anyhow::Result<()> {
+        if let Some(p) = t.rest_pose.zero_at(&effects, open_loop, first)? {
             effects = effects
                 .zeroed_at_rest(&params, Vec2::from(p))
                 .context("--rest-pose measured")?
                 .0;
+            rest_pose = RestPoseArg::Measured;
         }
         Ok(())
     };
@@ -374,7 +414,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             if t.rest_pose == RestPoseArg::Measured && t.start == StartArg::Measured {
                 bail!("--rest-pose measured is for a run that began at rest, not --start measured");
             }
-            zero(curves.first_end_effector())?;
+            zero(false, curves.first_end_effector())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (stem, _, _) = curves.target()?;
             let rate = 50.0;
@@ -409,7 +449,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 / tail.len().max(1) as f64;
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v3",
+                    schema: "softbci.track.v4",
                     mode: "attractor",
                     input: path.display().to_string(),
                     followed: Some(stem),
@@ -419,7 +459,8 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     payload_kg: t.payload_kg,
                     gains: Some(args.gains),
                     start: t.start,
-                    rest_pose: t.rest_pose,
+                    rest_pose,
+                    rest_pose_option: t.rest_pose,
                     rate_hz: rate,
                     t_start_secs: samples.first().map_or(0.0, |s| s.t_secs),
                     t_end_secs: samples.last().map_or(0.0, |s| s.t_secs),
@@ -440,14 +481,14 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 );
             }
             let run = TidyRun::read(path)?;
-            zero(run.ee_m.first().copied().flatten())?;
+            zero(true, run.ee_m.first().copied().flatten())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (samples, rms) = replay_tidy(&run, &mut plant, window)?;
             let t0 = run.t_secs[0];
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v3",
+                    schema: "softbci.track.v4",
                     mode: "actuation",
                     input: path.display().to_string(),
                     followed: None,
@@ -457,7 +498,8 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     payload_kg: t.payload_kg,
                     gains: None,
                     start: StartArg::Rest,
-                    rest_pose: t.rest_pose,
+                    rest_pose,
+                    rest_pose_option: t.rest_pose,
                     rate_hz: (run.t_secs.len() - 1) as f64 / (t1 - t0),
                     t_start_secs: t0,
                     t_end_secs: t1,
@@ -804,6 +846,53 @@ mod tests {
             adl.display()
         ));
         assert!(e.contains("--rest-pose measured"), "{e}");
+    }
+
+    #[test]
+    fn the_fitted_plant_zeroes_an_open_loop_replay_at_its_first_pose_unless_told_not_to() {
+        let file = robot_data().join("iser-2023/20230925_113825_tidy.csv");
+        let line = |extra: &str| {
+            format!(
+                "x track --actuation {} --end-effector none {extra}",
+                file.display()
+            )
+        };
+        let fitted = load_plant("fitted").unwrap();
+        assert_eq!(fitted.rest_pose(), RestPose::Measured);
+        let auto = simulate(&args(&line("--plant fitted"))).unwrap();
+        assert_eq!(auto.report.rest_pose, RestPoseArg::Measured);
+        assert_eq!(auto.report.rest_pose_option, RestPoseArg::Auto);
+        // Zeroed: before its first command acts the replayed robot is where the run's was.
+        let m0 = auto.measured_m[0].unwrap();
+        let s0 = auto.samples[3];
+        assert!(s0.t_secs < 0.1);
+        let d = (s0.ee.x_m - m0[0]).hypot(s0.ee.y_m - m0[1]);
+        assert!(d < 5e-5, "{d} m from the first measured pose");
+        let asked = simulate(&args(&line("--plant fitted --rest-pose measured"))).unwrap();
+        assert_eq!(asked.samples, auto.samples);
+        // `plant` keeps the file's own rest offsets, which put this run elsewhere.
+        let own = simulate(&args(&line("--plant fitted --rest-pose plant"))).unwrap();
+        assert_eq!(own.report.rest_pose, RestPoseArg::Plant);
+        assert_eq!(own.report.effects, fitted);
+        let d = (own.samples[3].ee.x_m - m0[0]).hypot(own.samples[3].ee.y_m - m0[1]);
+        assert!(d > 2e-4, "{d} m");
+        // The nominal plant asks for no zero; nor does a closed-loop file under `auto`.
+        let nominal = simulate(&args(&line(""))).unwrap();
+        assert_eq!(nominal.report.rest_pose, RestPoseArg::Plant);
+        assert!(nominal.report.effects.is_nominal());
+        let adl = robot_data().join("adl_20231031_203004.csv");
+        let closed = simulate(&args(&format!(
+            "x track --attractor {} --plant fitted --start measured",
+            adl.display()
+        )))
+        .unwrap();
+        assert_eq!(closed.report.rest_pose, RestPoseArg::Plant);
+        assert_eq!(closed.report.effects, fitted);
+        let e = format!(
+            "{:#}",
+            parse_plant("[calibration]\nrest_pose = \"first\"\n").unwrap_err()
+        );
+        assert!(e.contains("first") && e.contains("measured"), "{e}");
     }
 
     #[test]
