@@ -12,7 +12,7 @@ use anyhow::{Context, bail};
 use serde::Serialize;
 use softbci_core::control::ImpedanceGains;
 use softbci_core::model::{HsaParams, Vec2};
-use softbci_core::sim::effects::{Calibration, EffectPlant, PlantEffects, RestPose};
+use softbci_core::sim::effects::{Calibration, EffectPlant, PlantEffects, RestPose, TrackSample};
 use softbci_core::sim::mismatch::ParamMismatch;
 use softbci_core::sim::plant::PlantConfig;
 use softbci_core::sim::servo::{BacklashConfig, DYNAMIXEL_TICKS_PER_REV, ServoConfig};
@@ -214,16 +214,19 @@ pub fn mean_zero(effects: &PlantEffects, runs: &[&TidyRun]) -> anyhow::Result<Pl
     Ok(out)
 }
 
-/// RMS distance (m) between the measured end effector of a BMI-study run and the plant
-/// `effects` (with the end-effector attachment) following the run's attractor from rest under
-/// the isotropic BCI gains, as `softbci experiment track --attractor … --gains isotropic`.
+/// The plant `effects` (with the end-effector attachment) following a BMI-study run's
+/// attractor from rest under the isotropic BCI gains, as `softbci experiment track --attractor
+/// … --gains isotropic`: the trace and the RMS distance (m) to the measured end effector.
 ///
 /// # Errors
 /// A failed simulation, or a file without a measured end effector.
-pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow::Result<f64> {
+pub fn closed_loop_track(
+    curves: &LongCurves,
+    effects: &PlantEffects,
+) -> anyhow::Result<(Vec<TrackSample>, f64)> {
     let params = HsaParams::fpu_with_end_effector();
     let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
-    let (_, rms) = super::track::follow_attractor(
+    let (samples, rms) = super::track::follow_attractor(
         curves,
         &mut plant,
         params,
@@ -234,7 +237,15 @@ pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow:
     let Some(rms) = rms else {
         bail!("the run has no measured end effector");
     };
-    Ok(rms.distance_mm * 1e-3)
+    Ok((samples, rms.distance_mm * 1e-3))
+}
+
+/// RMS distance (m) of [`closed_loop_track`].
+///
+/// # Errors
+/// As [`closed_loop_track`].
+pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow::Result<f64> {
+    Ok(closed_loop_track(curves, effects)?.1)
 }
 
 /// Minimises `f` over `[lo, hi]` by golden-section search with `evals` evaluations; returns the
@@ -440,6 +451,9 @@ pub struct RunFit {
     /// The nominal plant given the same zero as the fitted one (None if the fitted plant does
     /// not zero the run), mm.
     pub nominal_zeroed_rms_mm: Option<f64>,
+    /// Per setpoint step on the fitted plant, against the real robot (a closed-loop run that
+    /// followed setpoints).
+    pub steps: Option<super::track::StepsReport>,
 }
 
 /// `report.json` of `fit-plant`.
@@ -554,15 +568,18 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 RestPose::Plant => None,
                 RestPose::Measured => Some(replay_rms_m(r, &nominal_zeroed)? * 1e3),
             },
+            steps: None,
         });
     }
     if let Some((path, c)) = &closed_loop {
+        let (fitted_samples, fitted_rms) = closed_loop_track(c, &effects)?;
         per_run.push(RunFit {
             run: format!("{path} (closed loop, attachment)"),
             held_out: false,
             nominal_rms_mm: closed_loop_rms_m(c, &PlantEffects::default())? * 1e3,
-            fitted_rms_mm: closed_loop_rms_m(c, &effects)? * 1e3,
+            fitted_rms_mm: fitted_rms * 1e3,
             nominal_zeroed_rms_mm: None,
+            steps: super::track::compare_steps(c, &fitted_samples),
         });
     }
     std::fs::create_dir_all(&args.out)
@@ -605,6 +622,12 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             r.nominal_zeroed_rms_mm.map_or(String::new(), |z| format!(
                 " (nominal with the same zero {z:.2} mm)"
             ))
+        );
+    }
+    for steps in report.runs.iter().filter_map(|r| r.steps.as_ref()) {
+        print!(
+            "closed loop on the fitted plant, per step:\n{}",
+            super::track::steps_table(steps)
         );
     }
     for (k, v) in &report.fit.parameters {

@@ -40,7 +40,9 @@ use super::robot_data::{LongCurves, TidyRun, interpolate};
 use super::{ExperimentArgs, GainsArg};
 
 mod outputs;
+mod steps;
 pub use outputs::write_outputs;
+pub use steps::{StepComparison, StepsReport, compare_steps, steps_table};
 
 /// Which robot: with the BMI runs' 25 mm end-effector attachment, or without (platform top).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -347,6 +349,8 @@ pub struct TrackReport {
     /// Mean distance of the simulated end effector from the attractor over the last 10 % of
     /// the run, mm (attractor mode).
     pub final_attractor_error_mm: Option<f64>,
+    /// Per setpoint step, simulated against real (a run that followed `setpoint_x/y`).
+    pub steps: Option<StepsReport>,
 }
 
 /// A finished track run.
@@ -441,6 +445,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     measured.map(|(x, y)| [interpolate(x, s.t_secs), interpolate(y, s.t_secs)])
                 })
                 .collect();
+            let steps = if stem == "setpoint" {
+                compare_steps(&curves, &samples)
+            } else {
+                None
+            };
             let tail = &samples[samples.len() * 9 / 10..];
             let final_err = tail
                 .iter()
@@ -469,6 +478,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     rms_window_secs: window,
                     nozzle,
                     final_attractor_error_mm: Some(final_err * 1e3),
+                    steps,
                 },
                 samples,
                 measured_m,
@@ -508,6 +518,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     rms_window_secs: window,
                     nozzle: None,
                     final_attractor_error_mm: None,
+                    steps: None,
                 },
                 samples,
                 measured_m: run.ee_m,
@@ -647,6 +658,9 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             r.plant
         ),
     }
+    if let Some(steps) = &r.steps {
+        print!("{}", steps_table(steps));
+    }
     println!(
         "simulated in {:.1} s wall; wrote {} files to {}",
         wall.elapsed().as_secs_f64(),
@@ -780,6 +794,36 @@ mod tests {
         assert!(run.report.final_attractor_error_mm.unwrap() < 0.5);
         let rms = run.report.rms.unwrap();
         assert!(rms.distance_mm.is_finite() && rms.distance_mm > 0.0);
+        // Per step: the nine setpoints of spec/setpoints_seed0.csv, the nominal plant on each
+        // (within 0.2 mm at the end), and the real robot's final errors as docs/results.md §8
+        // gives them (read off the digitised run 0.5 s before each step ends, ±0.15 mm); the
+        // real robot came within 2 mm on steps 1 and 4, the paper's "2 of 9".
+        let steps = run.report.steps.as_ref().unwrap();
+        assert_eq!(steps.steps.len(), 9);
+        let spec = std::fs::read_to_string(shared_dir().join("spec/setpoints_seed0.csv")).unwrap();
+        for (s, line) in steps.steps.iter().zip(spec.lines().skip(1)) {
+            let f: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+            let d = (s.setpoint_mm[0] - f[3]).hypot(s.setpoint_mm[1] - f[4]);
+            assert!(
+                d < 0.3,
+                "step {}: {:?} against {line}",
+                s.step,
+                s.setpoint_mm
+            );
+            assert!(s.sim_final_mm < 0.2, "{s:?}");
+        }
+        let real = [3.0, 3.4, 10.1, 0.8, 8.6, 9.1, 6.4, 9.6, 8.9];
+        for (s, r) in steps.steps.iter().zip(real) {
+            assert!(
+                (s.real_final_mm.unwrap() - r).abs() < 0.15,
+                "{s:?} against {r}"
+            );
+        }
+        assert_eq!(steps.real_reached, Some(2));
+        assert_eq!(steps.real_final_within, Some(1));
+        assert_eq!((steps.sim_reached, steps.sim_final_within), (9, 9));
+        assert!(steps.steps[0].real_closest_mm.unwrap() < 2.0);
+        assert!(steps.steps[3].real_closest_mm.unwrap() < 2.0);
     }
 
     #[test]

@@ -1,0 +1,245 @@
+//! Per setpoint step: the simulated and the real robot's final error and closest approach, for a
+//! `track --attractor` run that followed a file's `setpoint_x/y` (the privileged run).
+
+use serde::Serialize;
+use softbci_core::experiment::setpoint::SUCCESS_RADIUS_M;
+use softbci_core::sim::effects::TrackSample;
+
+use super::super::robot_data::{LongCurves, Polyline, interpolate};
+
+/// How long before a step ends its final error is taken, s (as in `docs/results.md` §8).
+pub const FINAL_BEFORE_END_SECS: f64 = 0.5;
+
+/// One setpoint step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepComparison {
+    /// Step number, from 1.
+    pub step: usize,
+    /// Start of the step, s.
+    pub t_start_secs: f64,
+    /// End of the step, s.
+    pub t_end_secs: f64,
+    /// The setpoint, mm.
+    pub setpoint_mm: [f64; 2],
+    /// Simulated distance to the setpoint [`FINAL_BEFORE_END_SECS`] before the step ends, mm.
+    pub sim_final_mm: f64,
+    /// The real robot's, from the file's end effector (None without one), mm.
+    pub real_final_mm: Option<f64>,
+    /// Simulated closest approach to the setpoint during the step, mm.
+    pub sim_closest_mm: f64,
+    /// The real robot's (the measured end effector at the trace's times), mm.
+    pub real_closest_mm: Option<f64>,
+}
+
+/// The steps of a setpoint run and what they add up to.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepsReport {
+    /// The reach tolerance, mm (the paper's 2 mm).
+    pub tolerance_mm: f64,
+    /// Each step.
+    pub steps: Vec<StepComparison>,
+    /// Steps the simulated robot came within the tolerance of (the paper's "reached").
+    pub sim_reached: usize,
+    /// Steps the real robot came within the tolerance of.
+    pub real_reached: Option<usize>,
+    /// Steps that end with the simulated robot within the tolerance.
+    pub sim_final_within: usize,
+    /// Steps that end with the real robot within the tolerance.
+    pub real_final_within: Option<usize>,
+    /// Mean over the steps of |sim final − real final|, mm.
+    pub mean_abs_final_difference_mm: Option<f64>,
+}
+
+/// The times of a piecewise-constant curve's vertical edges (two vertices at one time with
+/// different values).
+fn edges(curve: &Polyline) -> impl Iterator<Item = f64> + '_ {
+    curve
+        .windows(2)
+        .filter(|w| w[0].0 == w[1].0 && w[0].1 != w[1].1)
+        .map(|w| w[0].0)
+}
+
+/// The per-step comparison of a trace that followed `curves`' setpoints (None if the file has
+/// no `setpoint_x/y`, or the trace is empty). Steps run from one vertical edge of either
+/// setpoint curve to the next, the first from the trace's start, the last to its end.
+pub fn compare_steps(curves: &LongCurves, samples: &[TrackSample]) -> Option<StepsReport> {
+    let (sx, sy) = (curves.curve("setpoint_x")?, curves.curve("setpoint_y")?);
+    let (first, last) = (samples.first()?.t_secs, samples.last()?.t_secs);
+    let mut bounds: Vec<f64> = edges(sx)
+        .chain(edges(sy))
+        .filter(|t| *t > first && *t < last)
+        .collect();
+    bounds.sort_by(f64::total_cmp);
+    bounds.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+    bounds.insert(0, first);
+    bounds.push(last);
+    let measured = match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
+        (Some(x), Some(y)) if !x.is_empty() && !y.is_empty() => Some((x, y)),
+        _ => None,
+    };
+    let real_at = |t: f64| measured.map(|(x, y)| [interpolate(x, t), interpolate(y, t)]);
+    let dist_mm = |p: [f64; 2], sp: [f64; 2]| (p[0] - sp[0]).hypot(p[1] - sp[1]) * 1e3;
+    let mut steps = Vec::new();
+    for (k, w) in bounds.windows(2).enumerate() {
+        let (a, b) = (w[0], w[1]);
+        let mid = 0.5 * (a + b);
+        let sp = [interpolate(sx, mid), interpolate(sy, mid)];
+        let inside: Vec<&TrackSample> = samples
+            .iter()
+            .filter(|s| s.t_secs >= a && s.t_secs < b)
+            .collect();
+        if inside.is_empty() {
+            continue;
+        }
+        let t_final = (b - FINAL_BEFORE_END_SECS).max(a);
+        let at_final = inside
+            .iter()
+            .rev()
+            .find(|s| s.t_secs <= t_final)
+            .unwrap_or(&inside[0]);
+        let sim = |s: &TrackSample| dist_mm([s.ee.x_m, s.ee.y_m], sp);
+        let closest = |f: &dyn Fn(&TrackSample) -> Option<f64>| {
+            inside.iter().filter_map(|s| f(s)).min_by(f64::total_cmp)
+        };
+        steps.push(StepComparison {
+            step: k + 1,
+            t_start_secs: a,
+            t_end_secs: b,
+            setpoint_mm: [sp[0] * 1e3, sp[1] * 1e3],
+            sim_final_mm: sim(at_final),
+            real_final_mm: real_at(at_final.t_secs).map(|p| dist_mm(p, sp)),
+            sim_closest_mm: closest(&|s| Some(sim(s))).unwrap_or(f64::NAN),
+            real_closest_mm: closest(&|s| real_at(s.t_secs).map(|p| dist_mm(p, sp))),
+        });
+    }
+    let tol = SUCCESS_RADIUS_M * 1e3;
+    let count = |f: &dyn Fn(&StepComparison) -> Option<f64>| -> Option<usize> {
+        steps
+            .iter()
+            .map(|s| f(s).map(|d| usize::from(d <= tol)))
+            .sum()
+    };
+    let diffs: Option<Vec<f64>> = steps
+        .iter()
+        .map(|s| s.real_final_mm.map(|r| (s.sim_final_mm - r).abs()))
+        .collect();
+    Some(StepsReport {
+        tolerance_mm: tol,
+        sim_reached: count(&|s| Some(s.sim_closest_mm)).unwrap_or(0),
+        real_reached: count(&|s| s.real_closest_mm),
+        sim_final_within: count(&|s| Some(s.sim_final_mm)).unwrap_or(0),
+        real_final_within: count(&|s| s.real_final_mm),
+        mean_abs_final_difference_mm: diffs
+            .filter(|d| !d.is_empty())
+            .map(|d| d.iter().sum::<f64>() / d.len() as f64),
+        steps,
+    })
+}
+
+/// The steps as a text table, one line a step and a line of totals.
+pub fn steps_table(r: &StepsReport) -> String {
+    let opt = |v: Option<f64>| v.map_or_else(|| "–".to_string(), |v| format!("{v:.1}"));
+    let mut out =
+        String::from("step  setpoint [mm]      final sim / real [mm]   closest sim / real [mm]\n");
+    for s in &r.steps {
+        out += &format!(
+            "{:>4}  ({:6.1}, {:6.1})   {:>6.1} / {:<6}          {:>6.1} / {:<6}\n",
+            s.step,
+            s.setpoint_mm[0],
+            s.setpoint_mm[1],
+            s.sim_final_mm,
+            opt(s.real_final_mm),
+            s.sim_closest_mm,
+            opt(s.real_closest_mm)
+        );
+    }
+    let n = |v: Option<usize>| v.map_or_else(|| "–".to_string(), |v| v.to_string());
+    out += &format!(
+        "within {:.0} mm: reached sim {} / real {}, at the end sim {} / real {} of {}; mean |final sim − real| {} mm\n",
+        r.tolerance_mm,
+        r.sim_reached,
+        n(r.real_reached),
+        r.sim_final_within,
+        n(r.real_final_within),
+        r.steps.len(),
+        opt(r.mean_abs_final_difference_mm)
+    );
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use softbci_core::model::{Pose, Vec2, Vec3};
+
+    use super::*;
+
+    fn sample(t: f64, x: f64, y: f64) -> TrackSample {
+        TrackSample {
+            t_secs: t,
+            ee: Pose {
+                x_m: x,
+                y_m: y,
+                theta_rad: 0.0,
+            },
+            measured: None,
+            q: Vec3::zeros(),
+            phi_cmd_rad: Vec2::zeros(),
+            phi_rod_rad: Vec2::zeros(),
+            attractor_m: None,
+        }
+    }
+
+    #[test]
+    fn steps_run_between_the_setpoint_edges_with_final_and_closest_distances() {
+        // Setpoint (0, 150) mm for 10 s, then (10, 150) mm for 10 s; the real robot passes
+        // 1 mm from the first and ends 3 mm short of it, then ends 1 mm from the second.
+        let text = "curve,t_s,value_mm\n\
+            setpoint_x,0,0\nsetpoint_x,10,0\nsetpoint_x,10,10\nsetpoint_x,20,10\n\
+            setpoint_y,0,150\nsetpoint_y,20,150\n\
+            endeffector_x,0,5\nendeffector_x,5,1\nendeffector_x,9.5,3\nendeffector_x,19.5,9\n\
+            endeffector_y,0,150\nendeffector_y,20,150\n";
+        let curves = LongCurves::parse(text).unwrap();
+        // The simulated robot: 2 mm off the first setpoint throughout, on the second from 12 s.
+        let samples: Vec<TrackSample> = (0..=400)
+            .map(|k| {
+                let t = f64::from(k) * 0.05;
+                let x = if t < 10.0 {
+                    0.002
+                } else if t < 12.0 {
+                    0.005
+                } else {
+                    0.010
+                };
+                sample(t, x, 0.150)
+            })
+            .collect();
+        let r = compare_steps(&curves, &samples).unwrap();
+        assert_eq!(r.steps.len(), 2);
+        let (a, b) = (r.steps[0], r.steps[1]);
+        assert_eq!(
+            (a.t_start_secs, a.t_end_secs, b.t_end_secs),
+            (0.0, 10.0, 20.0)
+        );
+        assert!((a.setpoint_mm[0] - 0.0).abs() < 1e-9 && (b.setpoint_mm[0] - 10.0).abs() < 1e-9);
+        let close = |v: f64, w: f64| (v - w).abs() < 1e-6;
+        assert!(
+            close(a.sim_final_mm, 2.0) && close(a.real_final_mm.unwrap(), 3.0),
+            "{a:?}"
+        );
+        assert!(
+            close(a.real_closest_mm.unwrap(), 1.0) && close(a.sim_closest_mm, 2.0),
+            "{a:?}"
+        );
+        assert!(
+            close(b.sim_final_mm, 0.0) && close(b.real_final_mm.unwrap(), 1.0),
+            "{b:?}"
+        );
+        // 2 mm counts as within (the paper's tolerance, inclusive).
+        assert_eq!((r.sim_reached, r.real_reached), (2, Some(2)));
+        assert_eq!((r.sim_final_within, r.real_final_within), (2, Some(1)));
+        assert!(close(r.mean_abs_final_difference_mm.unwrap(), 1.0));
+        // A file without setpoints has no steps.
+        let none = LongCurves::parse("curve,t_s,value_mm\nattractor_x,0,1\nattractor_y,0,2\n");
+        assert!(compare_steps(&none.unwrap(), &samples).is_none());
+    }
+}
