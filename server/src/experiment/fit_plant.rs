@@ -467,29 +467,49 @@ pub struct FitPlantReport {
     pub runs: Vec<RunFit>,
 }
 
-/// The closed-loop runs of the iser-2023 folder (those with twist commands), by ID.
-fn closed_loop_runs(dir: &Path) -> anyhow::Result<Vec<(String, TidyRun)>> {
-    let mut ids: Vec<PathBuf> = std::fs::read_dir(dir)
+/// The tidy runs of a folder, split into those `fit-plant` replays and those it cannot.
+#[derive(Debug, Clone, Default)]
+pub struct RunFolder {
+    /// The closed-loop runs (with twist commands), by ID in name order.
+    pub runs: Vec<(String, TidyRun)>,
+    /// The IDs of the runs without twist commands (system identification), left out.
+    pub left_out: Vec<String>,
+}
+
+/// The closed-loop runs of a folder of tidy runs (`*_tidy.csv` with twist commands; the
+/// system-identification runs, which have none, are left out).
+///
+/// # Errors
+/// An unreadable folder or file, or a closed-loop file [`TidyRun::parse`] refuses.
+pub fn closed_loop_runs(dir: &Path) -> anyhow::Result<RunFolder> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             p.file_name()
                 .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("20230925_") && n.ends_with("_tidy.csv"))
+                .is_some_and(|n| n.ends_with("_tidy.csv"))
         })
         .collect();
-    ids.sort();
-    ids.iter()
-        .map(|p| {
-            let id = p
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default()
-                .trim_end_matches("_tidy.csv")
-                .to_string();
-            Ok((id, TidyRun::read(p)?))
-        })
-        .collect()
+    paths.sort();
+    let (mut runs, mut left_out) = (Vec::new(), Vec::new());
+    for p in &paths {
+        let id = p
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .trim_end_matches("_tidy.csv")
+            .to_string();
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        if TidyRun::has_twist_commands(&text) {
+            let run = TidyRun::parse(&text).with_context(|| p.display().to_string())?;
+            runs.push((id, run));
+        } else {
+            left_out.push(id);
+        }
+    }
+    Ok(RunFolder { runs, left_out })
 }
 
 /// Runs `softbci experiment fit-plant`.
@@ -498,7 +518,13 @@ fn closed_loop_runs(dir: &Path) -> anyhow::Result<Vec<(String, TidyRun)>> {
 /// Bad options, unreadable runs, a failed replay or an I/O error.
 pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     let t = &args.track;
-    let runs = closed_loop_runs(&t.iser_dir)?;
+    let RunFolder { runs, left_out } = closed_loop_runs(&t.iser_dir)?;
+    if !left_out.is_empty() {
+        println!(
+            "left out (no twist commands: system identification): {}",
+            left_out.join(", ")
+        );
+    }
     if runs.len() < 2 {
         bail!(
             "{}: need at least two closed-loop runs",
@@ -765,6 +791,41 @@ mod tests {
             .to_string();
         assert!(e.contains("twice"), "{e}");
         assert!(bounds_of(&DEFAULT_FIT_PARAMS).is_ok());
+    }
+
+    #[test]
+    fn the_fit_takes_every_closed_loop_run_of_the_folder_and_leaves_out_the_system_identification()
+    {
+        let dir = crate::test_kit::shared_dir().join("data/robot/iser-2023");
+        let RunFolder { runs, left_out } = closed_loop_runs(&dir).unwrap();
+        let ids: Vec<&str> = runs.iter().map(|(id, _)| id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "20230925_092200",
+                "20230925_093236",
+                "20230925_094023",
+                "20230925_095416",
+                "20230925_102428",
+                "20230925_113825"
+            ]
+        );
+        assert_eq!(
+            left_out,
+            ["20230621_165020", "20230621_171345", "20230621_183620"]
+        );
+        // A run of another day in the folder is taken as well.
+        let tmp = std::env::temp_dir().join(format!("softbci-fit-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&tmp).unwrap();
+        let text =
+            "t_s,phi_goal_1_rad,phi_goal_2_rad,ee_x_mm,ee_y_mm\n0,0,0,0,110\n0.025,1,1,0,110\n";
+        std::fs::write(tmp.join("20231201_100000_tidy.csv"), text).unwrap();
+        std::fs::write(tmp.join("notes.csv"), "not a run").unwrap();
+        let RunFolder { runs, left_out } = closed_loop_runs(&tmp).unwrap();
+        assert_eq!(runs.len(), 1);
+        assert_eq!(runs[0].0, "20231201_100000");
+        assert!(left_out.is_empty());
+        let _ = std::fs::remove_dir_all(&tmp);
     }
 
     #[test]

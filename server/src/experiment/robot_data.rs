@@ -243,6 +243,22 @@ impl TidyRun {
         Ok(run)
     }
 
+    /// True if the tidy text's first data row has a twist command: a closed-loop run that can be
+    /// replayed (the system-identification runs have none).
+    pub fn has_twist_commands(text: &str) -> bool {
+        let mut lines = text.lines();
+        let Some(header) = lines.next() else {
+            return false;
+        };
+        let Some(k) = header.split(',').position(|c| c.trim() == "phi_goal_1_rad") else {
+            return false;
+        };
+        lines
+            .find(|l| !l.trim().is_empty())
+            .and_then(|l| l.split(',').nth(k).map(|v| !v.trim().is_empty()))
+            .unwrap_or(false)
+    }
+
     /// The twist commands as `(t_s, φ)` rows for [`softbci_core::sim::effects::replay_actuation`].
     pub fn rows(&self) -> Vec<(f64, softbci_core::model::Vec2)> {
         self.t_secs
