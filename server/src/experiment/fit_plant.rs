@@ -165,7 +165,7 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
 /// A zero the plant cannot reach.
 pub fn replay_effects(run: &TidyRun, effects: &PlantEffects) -> anyhow::Result<PlantEffects> {
     let params = HsaParams::fpu_without_end_effector();
-    let first = run.ee_m.first().copied().flatten();
+    let first = run.rest_pose_m();
     Ok(
         match super::track::RestPoseArg::Auto.zero_at(effects, true, first)? {
             Some(p) => effects.zeroed_at_rest(&params, Vec2::from(p))?.0,

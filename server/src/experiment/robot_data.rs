@@ -243,6 +243,21 @@ impl TidyRun {
         Ok(run)
     }
 
+    /// How long after its first row a run's first measured pose still counts as its rest pose, s:
+    /// less than the servos' dead time (0.15–0.18 s), so no command has acted yet.
+    pub const REST_POSE_WITHIN_SECS: f64 = 0.1;
+
+    /// The run's first measured pose, if it was measured within [`Self::REST_POSE_WITHIN_SECS`]
+    /// of its first row (a frame lost at the start falls back to the next), m.
+    pub fn rest_pose_m(&self) -> Option<[f64; 2]> {
+        let t0 = *self.t_secs.first()?;
+        self.t_secs
+            .iter()
+            .zip(&self.ee_m)
+            .take_while(|(t, _)| **t - t0 <= Self::REST_POSE_WITHIN_SECS)
+            .find_map(|(_, p)| *p)
+    }
+
     /// True if the tidy text's first data row has a twist command: a closed-loop run that can be
     /// replayed (the system-identification runs have none).
     pub fn has_twist_commands(text: &str) -> bool {
@@ -354,5 +369,23 @@ mod tests {
         assert!(e.contains("no column `phi_goal_2_rad`"), "{e}");
         let e = err(TidyRun::parse(&format!("{head}0,1,1,\n")));
         assert!(e.contains("line 2") && e.contains("5 fields"), "{e}");
+    }
+
+    #[test]
+    fn a_runs_rest_pose_is_its_first_pose_measured_before_any_command_acts() {
+        let head = "t_s,phi_goal_1_rad,phi_goal_2_rad,ee_x_mm,ee_y_mm\n";
+        let run = |rows: &str| TidyRun::parse(&format!("{head}{rows}")).unwrap();
+        let first = run("0,1,1,-1,111\n0.025,1,1,-1.5,111.5\n");
+        assert_eq!(first.rest_pose_m(), Some([-1e-3, 0.111]));
+        // A frame lost at the start: the next one, 25 ms later.
+        let lost = run("0,1,1,,\n0.025,1,1,-1.5,111.5\n");
+        assert_eq!(lost.rest_pose_m(), Some([-1.5e-3, 0.1115]));
+        // Nothing measured in the first 0.1 s: the robot may already be moving.
+        let late = run("0,1,1,,\n0.05,1,1,,\n0.1,1,1,,\n0.125,1,1,-1.5,111.5\n");
+        assert_eq!(late.rest_pose_m(), None);
+        let text = format!("{head}0,1,1,-1,111\n");
+        assert!(TidyRun::has_twist_commands(&text));
+        assert!(!TidyRun::has_twist_commands(&format!("{head}0,,,-1,111\n")));
+        assert!(!TidyRun::has_twist_commands("t_s,ee_x_mm\n0,1\n"));
     }
 }

@@ -491,7 +491,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 );
             }
             let run = TidyRun::read(path)?;
-            zero(true, run.ee_m.first().copied().flatten())?;
+            zero(true, run.rest_pose_m())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (samples, rms) = replay_tidy(&run, &mut plant, window)?;
             let t0 = run.t_secs[0];
