@@ -42,7 +42,7 @@ use super::{ExperimentArgs, GainsArg};
 mod outputs;
 mod steps;
 pub use outputs::write_outputs;
-pub use steps::{StepComparison, StepsReport, compare_steps, steps_table};
+pub use steps::{FINAL_BEFORE_END_SECS, StepComparison, StepsReport, compare_steps, steps_table};
 
 /// Which robot: with the BMI runs' 25 mm end-effector attachment, or without (platform top).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
