@@ -91,8 +91,8 @@ pub enum StartArg {
 #[serde(rename_all = "snake_case")]
 pub enum RestPoseArg {
     /// What the plant file's `[calibration] rest_pose` asks, for an open-loop replay
-    /// (`--actuation`, whose runs begin at rest) whose first row has a measured pose; the
-    /// plant's own otherwise (a long-format file does not say whether its run began at rest).
+    /// (`--actuation`, whose runs begin at rest) with a pose measured within 0.1 s of its start;
+    /// the plant's own otherwise (a long-format file does not say whether its run began at rest).
     Auto,
     /// The plant's own (its parameters and rest-strain offsets).
     Plant,
