@@ -406,7 +406,18 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
         if let Some(p) = t.rest_pose.zero_at(&effects, open_loop, first)? {
             effects = effects
                 .zeroed_at_rest(&params, Vec2::from(p))
-                .context("--rest-pose measured")?
+                .with_context(|| {
+                    format!(
+                        "zeroing the plant at the file's first measured pose ({:.2}, {:.2}) mm \
+                         (--rest-pose {}; `plant` keeps the plant's own)",
+                        p[0] * 1e3,
+                        p[1] * 1e3,
+                        match t.rest_pose {
+                            RestPoseArg::Auto => "auto, as the plant file's [calibration] asks",
+                            RestPoseArg::Plant | RestPoseArg::Measured => "measured",
+                        }
+                    )
+                })?
                 .0;
             rest_pose = RestPoseArg::Measured;
         }
@@ -932,6 +943,25 @@ mod tests {
         .unwrap();
         assert_eq!(closed.report.rest_pose, RestPoseArg::Plant);
         assert_eq!(closed.report.effects, fitted);
+        // A replay whose first pose is far from any rest pose (a run not begun at rest) is
+        // refused under `auto`, saying why and how to skip the zero.
+        let dir = std::env::temp_dir().join(format!("softbci-zero-far-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let far = dir.join("far_tidy.csv");
+        std::fs::write(
+            &far,
+            "t_s,phi_goal_1_rad,phi_goal_2_rad,ee_x_mm,ee_y_mm\n0,0,0,-40,90\n0.025,0,0,-40,90\n",
+        )
+        .unwrap();
+        let e = refused(&format!(
+            "x track --actuation {} --end-effector none --plant fitted",
+            far.display()
+        ));
+        assert!(
+            e.contains("(-40.00, 90.00) mm") && e.contains("--rest-pose auto"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
         let e = format!(
             "{:#}",
             parse_plant("[calibration]\nrest_pose = \"first\"\n").unwrap_err()
