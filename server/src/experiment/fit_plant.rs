@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde::Serialize;
 use softbci_core::control::ImpedanceGains;
-use softbci_core::model::{HsaParams, Vec2};
+use softbci_core::model::HsaParams;
 use softbci_core::sim::effects::{Calibration, EffectPlant, PlantEffects, RestPose, TrackSample};
 use softbci_core::sim::mismatch::ParamMismatch;
 use softbci_core::sim::plant::PlantConfig;
@@ -165,13 +165,9 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
 /// A zero the plant cannot reach.
 pub fn replay_effects(run: &TidyRun, effects: &PlantEffects) -> anyhow::Result<PlantEffects> {
     let params = HsaParams::fpu_without_end_effector();
-    let first = run.rest_pose_m();
-    Ok(
-        match super::track::RestPoseArg::Auto.zero_at(effects, true, first)? {
-            Some(p) => effects.zeroed_at_rest(&params, Vec2::from(p))?.0,
-            None => *effects,
-        },
-    )
+    let (zeroed, _) =
+        super::track::RestPoseArg::Auto.apply(effects, &params, true, run.rest_pose_m())?;
+    Ok(zeroed)
 }
 
 /// RMS distance (m) of the replay of `run` on the plant `effects` to its measured pose (zeroed
@@ -322,6 +318,35 @@ pub enum FitZero {
     /// During the fit too: every replay zeroed at its first pose, the rest offsets the mean of
     /// the training runs' zeros (not fitted), and the file asks for the zero.
     During,
+}
+
+impl FitZero {
+    /// The rest pose of the replays inside the fit.
+    pub fn in_fit(self) -> RestPose {
+        match self {
+            Self::None | Self::After => RestPose::Plant,
+            Self::During => RestPose::Measured,
+        }
+    }
+
+    /// The rest pose the written plant file asks of a replay.
+    pub fn in_file(self) -> RestPose {
+        match self {
+            Self::None => RestPose::Plant,
+            Self::After | Self::During => RestPose::Measured,
+        }
+    }
+
+    /// What the plant file's header says of the zero.
+    fn header_note(self) -> &'static str {
+        match self {
+            Self::None => "",
+            Self::After => "; a replay is zeroed at its run's first pose",
+            Self::During => {
+                ", each replay zeroed at its first pose (the rest offsets: the mean of the zeros)"
+            }
+        }
+    }
 }
 
 /// The rest-strain offsets, which a plant that zeroes every replay takes from the zeros
@@ -551,10 +576,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("--fit-closed-loop {path}"))?,
         )),
     };
-    let rest_pose = match t.fit_zero {
-        FitZero::None | FitZero::After => RestPose::Plant,
-        FitZero::During => RestPose::Measured,
-    };
+    let rest_pose = t.fit_zero.in_fit();
     let mut names = t.fit_params.clone();
     if rest_pose == RestPose::Measured && t.fit_params == DEFAULT_FIT_PARAMS.map(String::from) {
         names.retain(|n| !ZERO_SET.contains(&n.as_str()));
@@ -572,13 +594,11 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             evals: 8,
         },
     )?;
+    let zeroed = t.fit_zero.in_file();
     let mut effects = fitted_effects(&bounds, &x, rest_pose, &train)?;
-    if t.fit_zero == FitZero::After {
-        effects.calibration = Some(Calibration {
-            rest_pose: RestPose::Measured,
-        });
+    if zeroed == RestPose::Measured {
+        effects.calibration = Some(Calibration { rest_pose: zeroed });
     }
-    let zeroed = effects.rest_pose();
     let nominal_zeroed = PlantEffects {
         calibration: Some(Calibration { rest_pose: zeroed }),
         ..PlantEffects::default()
@@ -617,13 +637,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         closed_loop.as_ref().map_or(String::new(), |(p, _)| format!(
             " and the closed loop of {p}"
         )),
-        match t.fit_zero {
-            FitZero::None => "",
-            FitZero::After => "; a replay is zeroed at its run's first pose",
-            FitZero::During => {
-                ", each replay zeroed at its first pose (the rest offsets: the mean of the zeros)"
-            }
-        }
+        t.fit_zero.header_note()
     );
     let toml_text = header + &toml::to_string(&effects)?;
     let plant_path = args.out.join("plant-fitted.toml");
@@ -665,6 +679,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
+    use softbci_core::model::Vec2;
     use softbci_core::sim::effects::replay_actuation;
 
     use super::*;

@@ -120,6 +120,17 @@ impl LongCurves {
         Some([first("endeffector_x")?, first("endeffector_y")?])
     }
 
+    /// The measured end effector at `t` (`endeffector_x/y` interpolated; mm as m), if the file
+    /// has both curves.
+    pub fn end_effector_at(&self, t: f64) -> Option<[f64; 2]> {
+        match (self.curve("endeffector_x"), self.curve("endeffector_y")) {
+            (Some(x), Some(y)) if !x.is_empty() && !y.is_empty() => {
+                Some([interpolate(x, t), interpolate(y, t)])
+            }
+            _ => None,
+        }
+    }
+
     /// The trajectory a controller follows: `attractor_x/y` if present, else `setpoint_x/y`;
     /// returns its name stem and the two curves.
     ///

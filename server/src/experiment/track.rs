@@ -103,18 +103,21 @@ pub enum RestPoseArg {
 }
 
 impl RestPoseArg {
-    /// The pose to zero the plant at, given the plant `effects`, whether this is an open-loop
-    /// replay, and the file's first measured pose: None for the plant's own rest pose.
+    /// `effects` zeroed as this option asks, for the robot `params`, in an open-loop replay or
+    /// not, given the file's first measured pose; returns the effects and the rest pose used
+    /// (`Plant` or `Measured`).
     ///
     /// # Errors
-    /// `measured` without a first measured pose.
-    pub fn zero_at(
+    /// `measured` without a first measured pose, or a zero the plant cannot reach (naming the
+    /// pose and how to skip it).
+    pub fn apply(
         self,
         effects: &PlantEffects,
+        params: &HsaParams,
         open_loop: bool,
         first: Option<[f64; 2]>,
-    ) -> anyhow::Result<Option<[f64; 2]>> {
-        Ok(match self {
+    ) -> anyhow::Result<(PlantEffects, Self)> {
+        let zero = match self {
             Self::Plant => None,
             Self::Auto if !(open_loop && effects.rest_pose() == RestPose::Measured) => None,
             Self::Auto => first,
@@ -122,7 +125,25 @@ impl RestPoseArg {
                 first
                     .context("--rest-pose measured: the file has no measured pose at its start")?,
             ),
-        })
+        };
+        let Some(p) = zero else {
+            return Ok((*effects, Self::Plant));
+        };
+        let (zeroed, _) = effects
+            .zeroed_at_rest(params, Vec2::from(p))
+            .with_context(|| {
+                format!(
+                    "zeroing the plant at the file's first measured pose ({:.2}, {:.2}) mm \
+                     (--rest-pose {}; `plant` keeps the plant's own)",
+                    p[0] * 1e3,
+                    p[1] * 1e3,
+                    match self {
+                        Self::Auto => "auto, as the plant file's [calibration] asks",
+                        Self::Plant | Self::Measured => "measured",
+                    }
+                )
+            })?;
+        Ok((zeroed, Self::Measured))
     }
 }
 
@@ -394,42 +415,22 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     if nozzle.is_some() && t.actuation.is_some() {
         bail!("--nozzle is for --attractor runs (an --actuation replay has no contact)");
     }
-    let mut effects = load_plant(&t.plant)?;
+    let plant_effects = load_plant(&t.plant)?;
     let end_effector = t.end_effector;
     if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
         bail!("--payload-kg {}: must be in [0, 1] kg", t.payload_kg);
     }
     let params = with_payload(end_effector.params(), t.payload_kg);
     let plant_name = t.plant.clone();
-    let mut rest_pose = RestPoseArg::Plant;
-    let mut zero = |open_loop: bool, first: Option<[f64; 2]>| -> anyhow::Result<()> {
-        if let Some(p) = t.rest_pose.zero_at(&effects, open_loop, first)? {
-            effects = effects
-                .zeroed_at_rest(&params, Vec2::from(p))
-                .with_context(|| {
-                    format!(
-                        "zeroing the plant at the file's first measured pose ({:.2}, {:.2}) mm \
-                         (--rest-pose {}; `plant` keeps the plant's own)",
-                        p[0] * 1e3,
-                        p[1] * 1e3,
-                        match t.rest_pose {
-                            RestPoseArg::Auto => "auto, as the plant file's [calibration] asks",
-                            RestPoseArg::Plant | RestPoseArg::Measured => "measured",
-                        }
-                    )
-                })?
-                .0;
-            rest_pose = RestPoseArg::Measured;
-        }
-        Ok(())
-    };
     match (&t.attractor, &t.actuation) {
         (Some(path), None) => {
             let curves = LongCurves::read(path)?;
             if t.rest_pose == RestPoseArg::Measured && t.start == StartArg::Measured {
                 bail!("--rest-pose measured is for a run that began at rest, not --start measured");
             }
-            zero(false, curves.first_end_effector())?;
+            let (effects, rest_pose) =
+                t.rest_pose
+                    .apply(&plant_effects, &params, false, curves.first_end_effector())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (stem, _, _) = curves.target()?;
             let rate = 50.0;
@@ -446,21 +447,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 },
             )
             .with_context(|| path.display().to_string())?;
-            let measured = match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
-                (Some(x), Some(y)) if !x.is_empty() && !y.is_empty() => Some((x, y)),
-                _ => None,
-            };
             let measured_m = samples
                 .iter()
-                .map(|s| {
-                    measured.map(|(x, y)| [interpolate(x, s.t_secs), interpolate(y, s.t_secs)])
-                })
+                .map(|s| curves.end_effector_at(s.t_secs))
                 .collect();
-            let steps = if stem == "setpoint" {
-                compare_steps(&curves, &samples)
-            } else {
-                None
-            };
+            let steps = compare_steps(&curves, &samples);
             let tail = &samples[samples.len() * 9 / 10..];
             let final_err = tail
                 .iter()
@@ -502,7 +493,9 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 );
             }
             let run = TidyRun::read(path)?;
-            zero(true, run.rest_pose_m())?;
+            let (effects, rest_pose) =
+                t.rest_pose
+                    .apply(&plant_effects, &params, true, run.rest_pose_m())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (samples, rms) = replay_tidy(&run, &mut plant, window)?;
             let t0 = run.t_secs[0];

@@ -59,11 +59,14 @@ fn edges(curve: &Polyline) -> impl Iterator<Item = f64> + '_ {
         .map(|w| w[0].0)
 }
 
-/// The per-step comparison of a trace that followed `curves`' setpoints (None if the file has
-/// no `setpoint_x/y`, or the trace is empty). Steps run from one vertical edge of either
-/// setpoint curve to the next, the first from the trace's start, the last to its end.
+/// The per-step comparison of a trace that followed `curves`' setpoints (None if the file's
+/// controller followed an attractor or nothing, [`LongCurves::target`], or the trace is empty).
+/// Steps run from one vertical edge of either setpoint curve to the next, the first from the
+/// trace's start, the last to its end.
 pub fn compare_steps(curves: &LongCurves, samples: &[TrackSample]) -> Option<StepsReport> {
-    let (sx, sy) = (curves.curve("setpoint_x")?, curves.curve("setpoint_y")?);
+    let ("setpoint", sx, sy) = curves.target().ok()? else {
+        return None;
+    };
     let (first, last) = (samples.first()?.t_secs, samples.last()?.t_secs);
     let mut bounds: Vec<f64> = edges(sx)
         .chain(edges(sy))
@@ -73,11 +76,7 @@ pub fn compare_steps(curves: &LongCurves, samples: &[TrackSample]) -> Option<Ste
     bounds.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
     bounds.insert(0, first);
     bounds.push(last);
-    let measured = match (curves.curve("endeffector_x"), curves.curve("endeffector_y")) {
-        (Some(x), Some(y)) if !x.is_empty() && !y.is_empty() => Some((x, y)),
-        _ => None,
-    };
-    let real_at = |t: f64| measured.map(|(x, y)| [interpolate(x, t), interpolate(y, t)]);
+    let real_at = |t: f64| curves.end_effector_at(t);
     let dist_mm = |p: [f64; 2], sp: [f64; 2]| (p[0] - sp[0]).hypot(p[1] - sp[1]) * 1e3;
     let mut steps = Vec::new();
     for (k, w) in bounds.windows(2).enumerate() {
