@@ -262,6 +262,7 @@ fn mismatched_plant() -> PlantEffects {
             ticks_per_rev: Some(4096),
             ..ServoConfig::default()
         }),
+        creep: None,
         mocap: None,
         calibration: None,
     }

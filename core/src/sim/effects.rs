@@ -6,9 +6,10 @@
 //! 1. [`ServoConfig`]: the servos' position loop (dead time, 4096-tick goal quantisation, dead
 //!    band, first-order lag, speed limit);
 //! 2. [`BacklashConfig`]: play between servo horn and rod twist (a play operator);
-//! 3. [`ParamMismatch`]: the plant's rods differ from the controller's (stiffness, twist
+//! 3. [`CreepConfig`]: part of a twist change reaches the rods' strain only slowly (creep);
+//! 4. [`ParamMismatch`]: the plant's rods differ from the controller's (stiffness, twist
 //!    elongation, rest strains, masses);
-//! 4. [`MocapConfig`]: the pose measured at 200 Hz with noise, latency and dropouts.
+//! 5. [`MocapConfig`]: the pose measured at 200 Hz with noise, latency and dropouts.
 //!
 //! With every effect off, [`EffectPlant::step`] is a single [`Plant::step`] with the command:
 //! results are bit-identical to a bare plant, and there is no extra cost.
@@ -21,7 +22,7 @@ use super::SimError;
 use super::mismatch::ParamMismatch;
 use super::mocap::{Mocap, MocapConfig, MocapFrame};
 use super::plant::{ExternalForce, NoForce, Plant, PlantConfig};
-use super::servo::{Backlash, BacklashConfig, Servo, ServoConfig};
+use super::servo::{Backlash, BacklashConfig, Creep, CreepConfig, Servo, ServoConfig};
 use crate::control::{ControlInput, ImpedanceController};
 use crate::estimate::SavGolDerivative;
 use crate::model::{HsaModel, HsaParams, Mat2, ModelNumerics, Pose, Vec2, Vec3};
@@ -61,6 +62,9 @@ pub struct PlantEffects {
     /// The servos' position loop.
     #[cfg_attr(feature = "serde", serde(default))]
     pub servo: Option<ServoConfig>,
+    /// Delayed strain of the rods under a twist change (creep).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub creep: Option<CreepConfig>,
     /// Motion capture (None: the controller sees the exact state).
     #[cfg_attr(feature = "serde", serde(default))]
     pub mocap: Option<MocapConfig>,
@@ -101,6 +105,7 @@ impl PlantEffects {
         self.mismatch.is_none_or(|m| m.is_neutral())
             && self.backlash.is_none()
             && self.servo.is_none()
+            && self.creep.is_none()
             && self.mocap.is_none()
     }
 
@@ -143,6 +148,20 @@ impl PlantEffects {
             }
             if !(s.step_secs.is_finite() && s.step_secs > 0.0 && s.step_secs <= 0.01) {
                 return bad("servo.step_secs", "must be in (0, 0.01] s");
+            }
+        }
+        if let Some(c) = &self.creep {
+            if c.fraction
+                .iter()
+                .any(|f| !(f.is_finite() && (0.0..1.0).contains(f)))
+            {
+                return bad("creep.fraction", "must be in [0, 1)");
+            }
+            if !(c.time_constant_secs.is_finite()
+                && c.time_constant_secs > 0.0
+                && c.time_constant_secs <= 600.0)
+            {
+                return bad("creep.time_constant_secs", "must be in (0, 600] s");
             }
         }
         if let Some(m) = &self.mocap {
@@ -199,13 +218,14 @@ impl PlantEffects {
     }
 }
 
-/// A [`Plant`] with the servo, backlash and motion-capture effects around it (the parameter
-/// mismatch is in the plant's parameters).
+/// A [`Plant`] with the servo, backlash, creep and motion-capture effects around it (the
+/// parameter mismatch is in the plant's parameters).
 #[derive(Debug, Clone)]
 pub struct EffectPlant {
     plant: Plant,
     servo: Option<Servo>,
     backlash: Option<Backlash>,
+    creep: Option<Creep>,
     mocap: Option<Mocap>,
     rod_phi_rad: Vec2,
     t_secs: f64,
@@ -228,6 +248,7 @@ impl EffectPlant {
             plant,
             servo: effects.servo.map(|c| Servo::new(c, Vec2::zeros())),
             backlash: effects.backlash.map(|c| Backlash::new(&c, Vec2::zeros())),
+            creep: effects.creep.map(|c| Creep::new(&c, Vec2::zeros())),
             mocap: effects.mocap.map(Mocap::new),
             rod_phi_rad: Vec2::zeros(),
             t_secs: 0.0,
@@ -239,7 +260,8 @@ impl EffectPlant {
         &self.plant
     }
 
-    /// The twist the rods have now, rad (after servo and backlash).
+    /// The twist the rods have now, rad (after servo and backlash; with creep, the twist their
+    /// strain follows).
     pub fn rod_phi_rad(&self) -> Vec2 {
         self.rod_phi_rad
     }
@@ -285,7 +307,7 @@ impl EffectPlant {
         dt_secs: f64,
         force: &F,
     ) -> Result<(), SimError> {
-        if self.servo.is_none() && self.mocap.is_none() {
+        if self.servo.is_none() && self.mocap.is_none() && self.creep.is_none() {
             // No sub-stepping needed: one plant step with the (backlashed) command.
             let rod = match &mut self.backlash {
                 Some(b) => {
@@ -334,6 +356,10 @@ impl EffectPlant {
             let rod = match &mut self.backlash {
                 Some(b) => b.update(&servo_phi),
                 None => servo_phi,
+            };
+            let rod = match &mut self.creep {
+                Some(c) => c.update(&rod, h),
+                None => rod,
             };
             // Sub-steps of a millisecond: the Jacobian is refreshed every few of them, not in
             // each (a 540 s run is 540 000 sub-steps).
@@ -607,11 +633,15 @@ pub fn twist_for_position(plant: &EffectPlant, position_m: Vec2) -> Result<(Vec2
 
 /// Brings `plant` from rest to rest at the twist `phi_rad`, holding the command for `secs`
 /// (through its servo, play and dead time, in 20 ms steps): the start of a logged run that did
-/// not begin at rest.
+/// not begin at rest. A creep's slow twist is set to `phi_rad` first, as after a long hold
+/// there, whatever `secs` is against its time constant.
 ///
 /// # Errors
 /// The plant's errors.
 pub fn settle_at(plant: &mut EffectPlant, phi_rad: &Vec2, secs: f64) -> Result<(), SimError> {
+    if let Some(c) = &mut plant.creep {
+        c.hold_at(*phi_rad);
+    }
     let dt = 0.02;
     let n = (secs / dt).ceil() as usize;
     for _ in 0..n {
@@ -881,5 +911,77 @@ mod tests {
                 .to_string()
                 .contains("backlash.play_rad")
         );
+        let creep = |fraction: f64, time_constant_secs: f64| PlantEffects {
+            creep: Some(CreepConfig {
+                fraction: [0.1, fraction],
+                time_constant_secs,
+            }),
+            ..PlantEffects::default()
+        };
+        for (e, key) in [
+            (creep(1.0, 1.0), "creep.fraction"),
+            (creep(-0.1, 1.0), "creep.fraction"),
+            (creep(f64::NAN, 1.0), "creep.fraction"),
+            (creep(0.2, 0.0), "creep.time_constant_secs"),
+            (creep(0.2, 601.0), "creep.time_constant_secs"),
+        ] {
+            assert!(
+                matches!(e.validate(), Err(EffectsError::Invalid { key: k, .. }) if k == key),
+                "{e:?}"
+            );
+        }
+        assert!(creep(0.0, 600.0).validate().is_ok() && !creep(0.0, 1.0).is_nominal());
+    }
+
+    #[test]
+    fn creep_slows_the_approach_to_a_twisted_pose_but_not_the_pose_itself() {
+        let with = |fraction: f64| PlantEffects {
+            creep: Some(CreepConfig {
+                fraction: [fraction; 2],
+                time_constant_secs: 1.0,
+            }),
+            ..PlantEffects::default()
+        };
+        let phi = Vec2::new(2.5, 1.5);
+        let y_after = |e: &PlantEffects, secs: f64| {
+            let mut p = EffectPlant::new(&nominal(), PlantConfig::FAST, e).unwrap();
+            for _ in 0..(secs / 0.02).round() as usize {
+                p.step(&phi, 0.02).unwrap();
+            }
+            (p.plant().ee_pose().position(), p.rod_phi_rad())
+        };
+        let rest = Plant::new(nominal(), PlantConfig::FAST)
+            .unwrap()
+            .steady_state(&Vec2::zeros())
+            .unwrap()
+            .pose
+            .position();
+        let target = Plant::new(nominal(), PlantConfig::FAST)
+            .unwrap()
+            .steady_state(&phi)
+            .unwrap()
+            .pose
+            .position();
+        // One time constant after the step the rods' twist is 1 − f e^−1 of the command
+        // (to the 20 ms steps' exactness), and the robot has come less far than without creep.
+        let (p_creep, rod) = y_after(&with(0.3), 1.0);
+        let expect = phi * (1.0 - 0.3 * (-1.0f64).exp());
+        assert!((rod - expect).norm() < 1e-9, "{rod} vs {expect}");
+        let (p_none, _) = y_after(&PlantEffects::default(), 1.0);
+        let gone = |p: Vec2| (p - rest).dot(&(target - rest)) / (target - rest).norm_squared();
+        assert!(
+            gone(p_none) > 0.99 && gone(p_creep) < 0.93 && gone(p_creep) > 0.85,
+            "share of the way: without {} with {}",
+            gone(p_none),
+            gone(p_creep)
+        );
+        // Held for 20 time constants the pose is the model's (1e-6 m, 2e-9 of the creep left).
+        let (p_long, _) = y_after(&with(0.3), 20.0);
+        assert!((p_long - target).norm() < 1e-6, "{p_long} vs {target}");
+        // settle_at treats the start as a long hold: the rods then have the twist itself.
+        let mut p = EffectPlant::new(&nominal(), PlantConfig::FAST, &with(0.3)).unwrap();
+        settle_at(&mut p, &phi, 2.0).unwrap();
+        assert!((p.rod_phi_rad() - phi).norm() < 1e-12);
+        assert!((p.plant().ee_pose().position() - target).norm() < 1e-5);
     }
 }

@@ -1,7 +1,7 @@
 //! Simulation below the Engine (nothing here drives one; the drivers are in [`crate::offline`]):
 //! the robot plant, steady states, the operational workspace, a closed-loop runner of the
 //! controller alone, the simulated participants (synthetic and real recorded EEG), and the effects that
-//! make a plant differ from the controller's model ([`effects`]: servo, backlash, parameter
+//! make a plant differ from the controller's model ([`effects`]: servo, backlash, creep, parameter
 //! mismatch, motion capture).
 //!
 //! Numerics: the plant defaults to the exact model ([`crate::model::ModelNumerics::EXACT`]) and

@@ -1,7 +1,8 @@
 //! What stands between the twist command and the rods' twist on the real robot: the servos'
-//! position loop ([`Servo`]) and the mechanical play between servo horn and rod ([`Backlash`]).
+//! position loop ([`Servo`]), the mechanical play between servo horn and rod ([`Backlash`]) and
+//! the rods' delayed strain under a twist change ([`Creep`]).
 //!
-//! Both act per virtual rod on φ (rad). Off by default: a plant without them applies the
+//! All act per virtual rod on φ (rad). Off by default: a plant without them applies the
 //! command to the rods at once, as the controller's model assumes.
 //!
 //! Invariants: no allocation after construction (the dead-time line holds at most one command
@@ -56,6 +57,65 @@ impl Backlash {
     /// The rods' twist now, rad.
     pub fn output(&self) -> Vec2 {
         self.out_rad
+    }
+}
+
+/// Delayed strain of the rods under a change of twist (creep and recovery of the printed
+/// polyurethane lattice, as a standard linear solid per rod): of a twist change, the part
+/// `1 − fraction` reaches the rods' strain at once and the part `fraction` only as a first-order
+/// lag of `time_constant_secs`.
+///
+/// The twist the rod model is given is `x − fraction · (x − s)`, where `x` is the twist after the
+/// play and `s ← x + (s − x) e^(−h/τ)` follows it (exact for `x` held over the update). Held
+/// long enough, the rod sees `x` itself: creep changes no rest pose, only how fast it is reached.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct CreepConfig {
+    /// The delayed part of a twist change, per rod, in [0, 1) (0 = none).
+    pub fraction: [f64; 2],
+    /// Its time constant, s.
+    pub time_constant_secs: f64,
+}
+
+/// Creep state: the slowly following twist of [`CreepConfig`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Creep {
+    fraction: Vec2,
+    time_constant_secs: f64,
+    slow_rad: Vec2,
+}
+
+impl Creep {
+    /// Creep settled at the twist `initial_rad` (held there for long).
+    pub fn new(config: &CreepConfig, initial_rad: Vec2) -> Self {
+        Self {
+            fraction: Vec2::from(config.fraction),
+            time_constant_secs: config.time_constant_secs,
+            slow_rad: initial_rad,
+        }
+    }
+
+    /// The slowly following twist `s` now, rad.
+    pub fn slow_rad(&self) -> Vec2 {
+        self.slow_rad
+    }
+
+    /// Sets the slow twist to `rad`: the rods held at that twist for long.
+    pub fn hold_at(&mut self, rad: Vec2) {
+        self.slow_rad = rad;
+    }
+
+    /// Advances by `h_secs` with the input twist `input_rad` (held over the interval) and
+    /// returns the twist the rods' strain follows.
+    pub fn update(&mut self, input_rad: &Vec2, h_secs: f64) -> Vec2 {
+        let keep = (-h_secs / self.time_constant_secs).exp();
+        let mut out = *input_rad;
+        for j in 0..2 {
+            self.slow_rad[j] = input_rad[j] + (self.slow_rad[j] - input_rad[j]) * keep;
+            out[j] -= self.fraction[j] * (input_rad[j] - self.slow_rad[j]);
+        }
+        out
     }
 }
 
@@ -251,6 +311,37 @@ mod tests {
         let y = b.update(&Vec2::repeat(0.5));
         assert!((y[0] - (0.5 + play / 2.0)).abs() < 1e-12, "{y}");
         assert!((y[1] - (0.5 + play / 2.0)).abs() < 1e-12, "{y}");
+    }
+
+    #[test]
+    fn creep_passes_the_undelayed_part_of_a_twist_step_at_once_and_the_rest_with_its_time_constant()
+    {
+        let mut c = Creep::new(
+            &CreepConfig {
+                fraction: [0.25, 0.0],
+                time_constant_secs: 2.0,
+            },
+            Vec2::zeros(),
+        );
+        let step = Vec2::new(2.0, 2.0);
+        // Right after the step: 1 − f of it (exactly, up to the first millisecond's creep).
+        let first = c.update(&step, 1e-3);
+        assert!((first[0] - 2.0 * (0.75 + 0.25 * (1.0 - (-5e-4f64).exp()))).abs() < 1e-12);
+        // A rod without creep follows at once.
+        assert_eq!(first[1], 2.0);
+        // After one time constant: 1 − f e^−1 of the step (the updates are exact, any size).
+        let mut out = first;
+        for _ in 0..1999 {
+            out = c.update(&step, 1e-3);
+        }
+        let expect = 2.0 * (1.0 - 0.25 * (-1.0f64).exp());
+        assert!((out[0] - expect).abs() < 1e-9, "{} vs {expect}", out[0]);
+        // Held for long, the rod has the input twist: no static offset.
+        let held = c.update(&step, 60.0);
+        assert!((held[0] - 2.0).abs() < 1e-12 && (c.slow_rad()[0] - 2.0).abs() < 1e-12);
+        // Recovery after a long hold is as slow as the creep: a step back leaves f of it.
+        let back = c.update(&Vec2::zeros(), 1e-9);
+        assert!((back[0] - 0.5).abs() < 1e-8, "{back}");
     }
 
     #[test]

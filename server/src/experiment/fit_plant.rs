@@ -15,7 +15,7 @@ use softbci_core::model::HsaParams;
 use softbci_core::sim::effects::{Calibration, EffectPlant, PlantEffects, RestPose, TrackSample};
 use softbci_core::sim::mismatch::ParamMismatch;
 use softbci_core::sim::plant::PlantConfig;
-use softbci_core::sim::servo::{BacklashConfig, DYNAMIXEL_TICKS_PER_REV, ServoConfig};
+use softbci_core::sim::servo::{BacklashConfig, CreepConfig, DYNAMIXEL_TICKS_PER_REV, ServoConfig};
 
 use super::ExperimentArgs;
 use super::robot_data::{LongCurves, TidyRun};
@@ -39,7 +39,7 @@ const fn bound(key: &'static str, lo: f64, hi: f64, start: f64) -> Bound {
 }
 
 /// Every parameter `fit-plant` can fit, with its bounds (`--fit-params` picks from these).
-pub const FITTABLE: [Bound; 17] = [
+pub const FITTABLE: [Bound; 21] = [
     bound("servo.dead_time_secs", 0.0, 0.3, 0.0),
     bound("servo.time_constant_secs", 0.0, 0.5, 0.02),
     bound("servo.max_speed_rad_per_s", 2.0, 40.0, 40.0),
@@ -57,7 +57,14 @@ pub const FITTABLE: [Bound; 17] = [
     bound("mismatch.sigma_sh_eq_offset", -0.03, 0.03, 0.0),
     bound("mismatch.kappa_b_eq_offset_per_m", -1.0, 1.0, 0.0),
     bound("mismatch.mass_scale", 0.5, 2.0, 1.0),
+    bound("creep.fraction", 0.0, 0.6, 0.0),
+    bound("creep.fraction[0]", 0.0, 0.6, 0.0),
+    bound("creep.fraction[1]", 0.0, 0.6, 0.0),
+    bound("creep.time_constant_secs", 0.2, 30.0, CREEP_START_SECS),
 ];
+
+/// The creep time constant a fit starts from, s (and keeps if it fits only the fraction).
+const CREEP_START_SECS: f64 = 5.0;
 
 /// The parameters fitted by default (`--fit-params`' default), in search order.
 pub const DEFAULT_FIT_PARAMS: [&str; 9] = [
@@ -108,6 +115,7 @@ fn base_effects() -> PlantEffects {
         }),
         backlash: Some(BacklashConfig { play_rad: [0.0; 2] }),
         mismatch: Some(ParamMismatch::default()),
+        creep: None,
         mocap: None,
         calibration: None,
     }
@@ -122,6 +130,19 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
             Some((name, _)) => (name, 1..2),
             None => (b.key, 0..2),
         };
+        if let Some(field) = name.strip_prefix("creep.") {
+            // Only a fit that names a creep key gets a `[creep]` section.
+            let c = e.creep.get_or_insert(CreepConfig {
+                fraction: [0.0; 2],
+                time_constant_secs: CREEP_START_SECS,
+            });
+            match field {
+                "fraction" => rods.for_each(|j| c.fraction[j] = v),
+                "time_constant_secs" => c.time_constant_secs = v,
+                other => unreachable!("creep.{other} is not in FITTABLE"),
+            }
+            continue;
+        }
         let servo = e.servo.as_mut().expect("the base has a servo");
         let play = &mut e.backlash.as_mut().expect("the base has backlash").play_rad;
         let m = e.mismatch.as_mut().expect("the base has a mismatch");
@@ -789,6 +810,15 @@ mod tests {
         assert_eq!(e.servo.unwrap().time_constant_secs, 0.08);
         let both = effects_of(&bounds_of(&["backlash.play_rad"]).unwrap(), &[0.05]);
         assert_eq!(both.backlash.unwrap().play_rad, [0.05, 0.05]);
+        // Creep only where a creep key is fitted, from the starting time constant.
+        assert!(e.creep.is_none() && both.creep.is_none());
+        let c = effects_of(&bounds_of(&["creep.fraction[0]"]).unwrap(), &[0.2])
+            .creep
+            .unwrap();
+        assert_eq!((c.fraction, c.time_constant_secs), ([0.2, 0.0], 5.0));
+        let b = bounds_of(&["creep.time_constant_secs", "creep.fraction"]).unwrap();
+        let c = effects_of(&b, &[1.5, 0.1]).creep.unwrap();
+        assert_eq!((c.fraction, c.time_constant_secs), ([0.1, 0.1], 1.5));
         // Every fittable key maps to a field (none reaches the unreachable arm).
         for f in FITTABLE {
             let _ = effects_of(&[f], &[f.start]);

@@ -146,7 +146,7 @@ pub(super) fn settings_md(s: &RunSettings) -> String {
         if s.plant_effects.is_nominal() {
             " (the controller's model)"
         } else {
-            " (servo, backlash, mismatch or motion capture: `docs/plant.md`)"
+            " (servo, backlash, creep, mismatch or motion capture: `docs/plant.md`)"
         }
     );
     let _ = writeln!(

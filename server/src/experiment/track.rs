@@ -711,6 +711,24 @@ mod tests {
             parse_plant("[mocap]\ndropout_probability = 1.5\n").unwrap_err()
         );
         assert!(e.contains("mocap.dropout_probability"), "{e}");
+        let e = format!(
+            "{:#}",
+            parse_plant("[creep]\nfraction = [0.1, 1.0]\ntime_constant_secs = 2.0\n").unwrap_err()
+        );
+        assert!(e.contains("creep.fraction") && e.contains("[0, 1)"), "{e}");
+        let e = format!(
+            "{:#}",
+            parse_plant("[creep]\nfraction = [0.1, 0.1]\n").unwrap_err()
+        );
+        assert!(e.contains("time_constant_secs"), "{e}");
+        let creep = parse_plant("[creep]\nfraction = [0.1, 0.2]\ntime_constant_secs = 2.0\n")
+            .unwrap()
+            .creep
+            .unwrap();
+        assert_eq!(
+            (creep.fraction, creep.time_constant_secs),
+            ([0.1, 0.2], 2.0)
+        );
         let ok = parse_plant(
             "[servo]\ndead_time_secs = 0.15\nmax_speed_rad_per_s = 5.7\nticks_per_rev = 4096\n\
              [backlash]\nplay_rad = [0.05, 0.05]\n[mocap]\nnoise_sd_m = 1e-4\n",

@@ -57,7 +57,7 @@ pub struct WorldConfig {
     pub params: HsaParams,
     /// Plant integrator and damping.
     pub plant: PlantConfig,
-    /// How the plant differs from the controller's model (servo, backlash, parameter mismatch on
+    /// How the plant differs from the controller's model (servo, backlash, creep, parameter mismatch on
     /// top of `params`, motion capture; `docs/plant.md`). Every effect off by default: the plant
     /// is then one [`Plant::step`] per interval and the Engine measures its exact configuration.
     pub effects: PlantEffects,
@@ -275,7 +275,7 @@ impl SimWorld {
         self.plant.plant()
     }
 
-    /// The plant with its effects (servo, backlash, motion capture).
+    /// The plant with its effects (servo, backlash, creep, motion capture).
     pub fn effect_plant(&self) -> &EffectPlant {
         &self.plant
     }
