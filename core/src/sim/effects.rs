@@ -89,13 +89,20 @@ pub enum RestPose {
 }
 
 /// How a replay calibrates the plant against the run it replays.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Calibration {
     /// The rest pose of a replay.
     #[cfg_attr(feature = "serde", serde(default))]
     pub rest_pose: RestPose,
+    /// In an open-loop replay only, the servo's dead time is this instead of its own, s (None:
+    /// its own): the delay from a logged command's time stamp to the servo acting on it, which
+    /// includes any offset between the logged command and pose clocks. A replay cannot tell the
+    /// two apart; a closed loop can, because only a delay inside the loop slows it, and a closed
+    /// loop has the servo's own. [`PlantEffects::for_open_loop_replay`] puts it in place.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub replay_dead_time_secs: Option<f64>,
 }
 
 impl PlantEffects {
@@ -164,6 +171,11 @@ impl PlantEffects {
                 return bad("creep.time_constant_secs", "must be in (0, 600] s");
             }
         }
+        if let Some(d) = self.calibration.and_then(|c| c.replay_dead_time_secs)
+            && !(d.is_finite() && (0.0..=1.0).contains(&d))
+        {
+            return bad("calibration.replay_dead_time_secs", "must be in [0, 1] s");
+        }
         if let Some(m) = &self.mocap {
             m.validate()?;
         }
@@ -176,6 +188,21 @@ impl PlantEffects {
             Some(m) => m.apply(nominal),
             None => nominal.clone(),
         }
+    }
+
+    /// These effects as an open-loop replay of a logged run uses them: the servo's dead time
+    /// replaced by the calibration's [`Calibration::replay_dead_time_secs`] (an ideal servo with
+    /// that dead time if there is none), which is then cleared. Unchanged without one.
+    pub fn for_open_loop_replay(&self) -> PlantEffects {
+        let mut out = *self;
+        if let Some(c) = &mut out.calibration
+            && let Some(d) = c.replay_dead_time_secs.take()
+        {
+            out.servo
+                .get_or_insert_with(ServoConfig::default)
+                .dead_time_secs = d;
+        }
+        out
     }
 
     /// The rest pose a replay asks of these effects ([`RestPose::Plant`] without a calibration).
@@ -931,6 +958,66 @@ mod tests {
             );
         }
         assert!(creep(0.0, 600.0).validate().is_ok() && !creep(0.0, 1.0).is_nominal());
+    }
+
+    #[test]
+    fn a_replay_dead_time_acts_in_an_open_loop_replay_only() {
+        let servo = ServoConfig {
+            dead_time_secs: 0.05,
+            ..ServoConfig::default()
+        };
+        let with = |servo: Option<ServoConfig>, replay: Option<f64>| PlantEffects {
+            servo,
+            calibration: Some(Calibration {
+                rest_pose: RestPose::Measured,
+                replay_dead_time_secs: replay,
+            }),
+            ..PlantEffects::default()
+        };
+        let r = with(Some(servo), Some(0.17)).for_open_loop_replay();
+        assert_eq!(r.servo.unwrap().dead_time_secs, 0.17);
+        assert_eq!(r.calibration.unwrap().replay_dead_time_secs, None);
+        assert_eq!(r.calibration.unwrap().rest_pose, RestPose::Measured);
+        // Without a servo, an ideal one with that dead time.
+        let r = with(None, Some(0.1)).for_open_loop_replay();
+        assert_eq!(
+            r.servo.unwrap(),
+            ServoConfig {
+                dead_time_secs: 0.1,
+                ..ServoConfig::default()
+            }
+        );
+        // None, no change; a calibration alone is still nominal.
+        let e = with(Some(servo), None);
+        assert_eq!(e.for_open_loop_replay(), e);
+        assert!(with(None, Some(0.1)).is_nominal());
+        // The replay is the plant with that dead time, step for step.
+        let run = |e: &PlantEffects| {
+            let mut p = EffectPlant::new(&nominal(), PlantConfig::FAST, e).unwrap();
+            for k in 0..30 {
+                p.step(&Vec2::new(0.1 * f64::from(k), 1.0), 0.02).unwrap();
+            }
+            *p.plant().state()
+        };
+        let direct = PlantEffects {
+            servo: Some(ServoConfig {
+                dead_time_secs: 0.17,
+                ..servo
+            }),
+            ..PlantEffects::default()
+        };
+        assert_eq!(
+            run(&with(Some(servo), Some(0.17)).for_open_loop_replay()),
+            run(&direct)
+        );
+        assert_ne!(run(&with(Some(servo), Some(0.17))), run(&direct));
+        assert!(matches!(
+            with(None, Some(-0.1)).validate(),
+            Err(EffectsError::Invalid {
+                key: "calibration.replay_dead_time_secs",
+                ..
+            })
+        ));
     }
 
     #[test]

@@ -39,7 +39,7 @@ const fn bound(key: &'static str, lo: f64, hi: f64, start: f64) -> Bound {
 }
 
 /// Every parameter `fit-plant` can fit, with its bounds (`--fit-params` picks from these).
-pub const FITTABLE: [Bound; 21] = [
+pub const FITTABLE: [Bound; 22] = [
     bound("servo.dead_time_secs", 0.0, 0.3, 0.0),
     bound("servo.time_constant_secs", 0.0, 0.5, 0.02),
     bound("servo.max_speed_rad_per_s", 2.0, 40.0, 40.0),
@@ -61,6 +61,7 @@ pub const FITTABLE: [Bound; 21] = [
     bound("creep.fraction[0]", 0.0, 0.6, 0.0),
     bound("creep.fraction[1]", 0.0, 0.6, 0.0),
     bound("creep.time_constant_secs", 0.2, 30.0, CREEP_START_SECS),
+    bound("calibration.replay_dead_time_secs", 0.0, 0.3, 0.0),
 ];
 
 /// The creep time constant a fit starts from, s (and keeps if it fits only the fraction).
@@ -141,6 +142,12 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
                 "time_constant_secs" => c.time_constant_secs = v,
                 other => unreachable!("creep.{other} is not in FITTABLE"),
             }
+            continue;
+        }
+        if name == "calibration.replay_dead_time_secs" {
+            e.calibration
+                .get_or_insert_with(Calibration::default)
+                .replay_dead_time_secs = Some(v);
             continue;
         }
         let servo = e.servo.as_mut().expect("the base has a servo");
@@ -388,7 +395,9 @@ pub fn fitted_effects(
 ) -> anyhow::Result<PlantEffects> {
     let mut e = effects_of(bounds, x);
     if rest_pose == RestPose::Measured {
-        e.calibration = Some(Calibration { rest_pose });
+        e.calibration
+            .get_or_insert_with(Calibration::default)
+            .rest_pose = rest_pose;
         e = mean_zero(&e, train)?;
     }
     Ok(e)
@@ -618,10 +627,16 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     let zeroed = t.fit_zero.in_file();
     let mut effects = fitted_effects(&bounds, &x, rest_pose, &train)?;
     if zeroed == RestPose::Measured {
-        effects.calibration = Some(Calibration { rest_pose: zeroed });
+        effects
+            .calibration
+            .get_or_insert_with(Calibration::default)
+            .rest_pose = zeroed;
     }
     let nominal_zeroed = PlantEffects {
-        calibration: Some(Calibration { rest_pose: zeroed }),
+        calibration: Some(Calibration {
+            rest_pose: zeroed,
+            ..Calibration::default()
+        }),
         ..PlantEffects::default()
     };
     let mut per_run = Vec::new();
@@ -665,7 +680,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     std::fs::write(&plant_path, &toml_text)
         .with_context(|| format!("writing {}", plant_path.display()))?;
     let report = FitPlantReport {
-        schema: "softbci.fit-plant.v3",
+        schema: "softbci.fit-plant.v4",
         fit: fit_report,
         runs: per_run,
     };
@@ -738,6 +753,59 @@ mod tests {
             .map(|s| Some([s.ee.x_m, s.ee.y_m]))
             .collect();
         run
+    }
+
+    #[test]
+    fn a_replay_dead_time_and_the_servo_dead_time_are_told_apart_only_with_a_closed_loop() {
+        let names = ["calibration.replay_dead_time_secs", "servo.dead_time_secs"];
+        let bounds = bounds_of(&names).unwrap();
+        let truth = effects_of(&bounds, &[0.17, 0.05]);
+        let run = synthetic(&truth.for_open_loop_replay());
+        // A closed loop of the same robot over two setpoints, its end effector logged at 10 Hz
+        // (the replay delay does not act in it).
+        let mut text = String::from(
+            "curve,t_s,value_mm\n\
+             setpoint_x,0,15\nsetpoint_x,6,15\nsetpoint_x,6,-10\nsetpoint_x,12,-10\n\
+             setpoint_y,0,150\nsetpoint_y,6,150\nsetpoint_y,6,145\nsetpoint_y,12,145\n",
+        );
+        let unmeasured = LongCurves::parse(
+            &(text.clone()
+                + "endeffector_x,0,0\nendeffector_x,12,0\nendeffector_y,0,135\nendeffector_y,12,135\n"),
+        )
+        .unwrap();
+        let (samples, _) = closed_loop_track(&unmeasured, &truth).unwrap();
+        for (axis, of) in [("x", 0), ("y", 1)] {
+            for s in samples.iter().step_by(5) {
+                let v = [s.ee.x_m, s.ee.y_m][of] * 1e3;
+                text += &format!("endeffector_{axis},{},{v}\n", s.t_secs);
+            }
+        }
+        let curves = LongCurves::parse(&text).unwrap();
+        // The replay alone fixes its dead time and says nothing of the servo's own.
+        let (x, _) = fit(&bounds, &[&run], None, RestPose::Plant, search(2, 10)).unwrap();
+        assert!((x[0] - 0.17).abs() < 0.01, "{x:?}");
+        // With the closed loop the servo's comes out too: only a delay in the loop slows it.
+        let (x, _) = fit(
+            &bounds,
+            &[&run],
+            Some(&curves),
+            RestPose::Plant,
+            search(2, 10),
+        )
+        .unwrap();
+        assert!(
+            (x[0] - 0.17).abs() < 0.01 && (x[1] - 0.05).abs() < 0.01,
+            "replay dead time {}, dead time {}",
+            x[0],
+            x[1]
+        );
+        // The fitted file keeps it beside a zero it asks for.
+        let e = fitted_effects(&bounds, &x, RestPose::Measured, &[&run]).unwrap();
+        let c = e.calibration.unwrap();
+        assert_eq!(
+            (c.replay_dead_time_secs, c.rest_pose),
+            (Some(x[0]), RestPose::Measured)
+        );
     }
 
     #[test]
@@ -819,6 +887,12 @@ mod tests {
         let b = bounds_of(&["creep.time_constant_secs", "creep.fraction"]).unwrap();
         let c = effects_of(&b, &[1.5, 0.1]).creep.unwrap();
         assert_eq!((c.fraction, c.time_constant_secs), ([0.1, 0.1], 1.5));
+        let b = bounds_of(&["calibration.replay_dead_time_secs"]).unwrap();
+        let c = effects_of(&b, &[0.12]).calibration.unwrap();
+        assert_eq!(
+            (c.replay_dead_time_secs, c.rest_pose),
+            (Some(0.12), RestPose::Plant)
+        );
         // Every fittable key maps to a field (none reaches the unreachable arm).
         for f in FITTABLE {
             let _ = effects_of(&[f], &[f.start]);

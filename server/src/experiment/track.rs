@@ -42,7 +42,9 @@ use super::{ExperimentArgs, GainsArg};
 mod outputs;
 mod steps;
 pub use outputs::write_outputs;
-pub use steps::{FINAL_BEFORE_END_SECS, StepComparison, StepsReport, compare_steps, steps_table};
+pub use steps::{
+    FINAL_BEFORE_END_SECS, SETTLE_WITHIN_M, StepComparison, StepsReport, compare_steps, steps_table,
+};
 
 /// Which robot: with the BMI runs' 25 mm end-effector attachment, or without (platform top).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -117,6 +119,13 @@ impl RestPoseArg {
         open_loop: bool,
         first: Option<[f64; 2]>,
     ) -> anyhow::Result<(PlantEffects, Self)> {
+        let replayed;
+        let effects = if open_loop {
+            replayed = effects.for_open_loop_replay();
+            &replayed
+        } else {
+            effects
+        };
         let zero = match self {
             Self::Plant => None,
             Self::Auto if !(open_loop && effects.rest_pose() == RestPose::Measured) => None,
@@ -460,7 +469,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 / tail.len().max(1) as f64;
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v4",
+                    schema: "softbci.track.v5",
                     mode: "attractor",
                     input: path.display().to_string(),
                     followed: Some(stem),
@@ -502,7 +511,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v4",
+                    schema: "softbci.track.v5",
                     mode: "actuation",
                     input: path.display().to_string(),
                     followed: None,

@@ -1,5 +1,6 @@
-//! Per setpoint step: the simulated and the real robot's final error and closest approach, for a
-//! `track --attractor` run that followed a file's `setpoint_x/y` (the privileged run).
+//! Per setpoint step: the simulated and the real robot's final error, closest approach and
+//! settling time, for a `track --attractor` run that followed a file's `setpoint_x/y` (the
+//! privileged run).
 
 use serde::Serialize;
 use softbci_core::experiment::setpoint::SUCCESS_RADIUS_M;
@@ -9,6 +10,10 @@ use super::super::robot_data::{LongCurves, Polyline, interpolate};
 
 /// How long before a step ends its final error is taken, s (as in `docs/results.md` §8).
 pub const FINAL_BEFORE_END_SECS: f64 = 0.5;
+
+/// A step has settled once the end effector stays this close to where it is at the step's final
+/// time, m.
+pub const SETTLE_WITHIN_M: f64 = 1e-3;
 
 /// One setpoint step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -29,6 +34,13 @@ pub struct StepComparison {
     pub sim_closest_mm: f64,
     /// The real robot's (the measured end effector at the trace's times), mm.
     pub real_closest_mm: Option<f64>,
+    /// How long after the step's start the simulated end effector came to stay within
+    /// [`SETTLE_WITHIN_M`] of its position at the final time (the first sample after the last one
+    /// farther; 0 if none was), s: how fast the robot got where it stopped, whether or not that
+    /// is the setpoint.
+    pub sim_settle_secs: f64,
+    /// The real robot's, at the trace's times, s.
+    pub real_settle_secs: Option<f64>,
 }
 
 /// The steps of a setpoint run and what they add up to.
@@ -48,6 +60,38 @@ pub struct StepsReport {
     pub real_final_within: Option<usize>,
     /// Mean over the steps of |sim final − real final|, mm.
     pub mean_abs_final_difference_mm: Option<f64>,
+    /// Median over the steps of the simulated settling time, s.
+    pub median_sim_settle_secs: f64,
+    /// Median over the steps of the real robot's settling time, s.
+    pub median_real_settle_secs: Option<f64>,
+}
+
+/// How long after `start` the points `p` (at the times `t`, up to the final time) came to stay
+/// within [`SETTLE_WITHIN_M`] of the last of them (None if a point is missing or there are none).
+fn settle_secs(start: f64, t: &[f64], p: &[Option<[f64; 2]>]) -> Option<f64> {
+    let last = (*p.last()?)?;
+    let far = |q: [f64; 2]| (q[0] - last[0]).hypot(q[1] - last[1]) > SETTLE_WITHIN_M;
+    let mut settled = t.first().copied()?;
+    for (k, q) in p.iter().enumerate() {
+        if far((*q)?) {
+            settled = t.get(k + 1).copied().unwrap_or(t[k]);
+        }
+    }
+    Some(settled - start)
+}
+
+/// The median of `v` (NaN for none).
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// The times of a piecewise-constant curve's vertical edges (two vertices at one time with
@@ -100,7 +144,18 @@ pub fn compare_steps(curves: &LongCurves, samples: &[TrackSample]) -> Option<Ste
         let closest = |f: &dyn Fn(&TrackSample) -> Option<f64>| {
             inside.iter().filter_map(|s| f(s)).min_by(f64::total_cmp)
         };
+        let upto: Vec<&TrackSample> = inside
+            .iter()
+            .copied()
+            .filter(|s| s.t_secs <= at_final.t_secs)
+            .collect();
+        let times: Vec<f64> = upto.iter().map(|s| s.t_secs).collect();
+        let sim_path: Vec<Option<[f64; 2]>> =
+            upto.iter().map(|s| Some([s.ee.x_m, s.ee.y_m])).collect();
+        let real_path: Vec<Option<[f64; 2]>> = upto.iter().map(|s| real_at(s.t_secs)).collect();
         steps.push(StepComparison {
+            sim_settle_secs: settle_secs(a, &times, &sim_path).unwrap_or(f64::NAN),
+            real_settle_secs: settle_secs(a, &times, &real_path),
             step: k + 1,
             t_start_secs: a,
             t_end_secs: b,
@@ -122,7 +177,10 @@ pub fn compare_steps(curves: &LongCurves, samples: &[TrackSample]) -> Option<Ste
         .iter()
         .map(|s| s.real_final_mm.map(|r| (s.sim_final_mm - r).abs()))
         .collect();
+    let real_settle: Option<Vec<f64>> = steps.iter().map(|s| s.real_settle_secs).collect();
     Some(StepsReport {
+        median_sim_settle_secs: median(steps.iter().map(|s| s.sim_settle_secs).collect()),
+        median_real_settle_secs: real_settle.filter(|v| !v.is_empty()).map(median),
         tolerance_mm: tol,
         sim_reached: count(&|s| Some(s.sim_closest_mm)).unwrap_or(0),
         real_reached: count(&|s| s.real_closest_mm),
@@ -138,18 +196,21 @@ pub fn compare_steps(curves: &LongCurves, samples: &[TrackSample]) -> Option<Ste
 /// The steps as a text table, one line a step and a line of totals.
 pub fn steps_table(r: &StepsReport) -> String {
     let opt = |v: Option<f64>| v.map_or_else(|| "–".to_string(), |v| format!("{v:.1}"));
-    let mut out =
-        String::from("step  setpoint [mm]      final sim / real [mm]   closest sim / real [mm]\n");
+    let mut out = String::from(
+        "step  setpoint [mm]      final sim / real [mm]   closest sim / real [mm]   settled sim / real [s]\n",
+    );
     for s in &r.steps {
         out += &format!(
-            "{:>4}  ({:6.1}, {:6.1})   {:>6.1} / {:<6}          {:>6.1} / {:<6}\n",
+            "{:>4}  ({:6.1}, {:6.1})   {:>6.1} / {:<6}          {:>6.1} / {:<6}            {:>5.1} / {:<6}\n",
             s.step,
             s.setpoint_mm[0],
             s.setpoint_mm[1],
             s.sim_final_mm,
             opt(s.real_final_mm),
             s.sim_closest_mm,
-            opt(s.real_closest_mm)
+            opt(s.real_closest_mm),
+            s.sim_settle_secs,
+            opt(s.real_settle_secs)
         );
     }
     let n = |v: Option<usize>| v.map_or_else(|| "–".to_string(), |v| v.to_string());
@@ -162,6 +223,12 @@ pub fn steps_table(r: &StepsReport) -> String {
         n(r.real_final_within),
         r.steps.len(),
         opt(r.mean_abs_final_difference_mm)
+    );
+    out += &format!(
+        "settled within {:.0} mm of where the step ends: median sim {:.1} s / real {} s\n",
+        SETTLE_WITHIN_M * 1e3,
+        r.median_sim_settle_secs,
+        opt(r.median_real_settle_secs)
     );
     out
 }
@@ -237,6 +304,29 @@ mod tests {
         assert_eq!((r.sim_reached, r.real_reached), (2, Some(2)));
         assert_eq!((r.sim_final_within, r.real_final_within), (2, Some(1)));
         assert!(close(r.mean_abs_final_difference_mm.unwrap(), 1.0));
+        // Settling, to where each step ends (at 9.5 s and 19.5 s), on the 0.05 s samples: the
+        // simulated robot never moves in the first step (0) and is 5 mm off its end until 12 s
+        // (2 s); the real one is more than 1 mm from its first end (3 mm) until x = 2 mm at
+        // 7.25 s, and from its second (9 mm) until x = 8 mm at 17.83 s, sampled at 17.85 s.
+        assert!(
+            close(a.sim_settle_secs, 0.0) && close(b.sim_settle_secs, 2.0),
+            "{a:?} {b:?}"
+        );
+        assert!(
+            close(a.real_settle_secs.unwrap(), 7.25) && close(b.real_settle_secs.unwrap(), 7.85),
+            "{a:?} {b:?}"
+        );
+        assert!(close(r.median_sim_settle_secs, 1.0));
+        assert!(close(r.median_real_settle_secs.unwrap(), 7.55));
+        let table = steps_table(&r);
+        let line = format!(
+            "median sim 1.0 s / real {:.1} s",
+            r.median_real_settle_secs.unwrap()
+        );
+        assert!(
+            table.contains(&line) && table.contains("2.0 / 7.9"),
+            "{table}"
+        );
         // A file without setpoints has no steps.
         let none = LongCurves::parse("curve,t_s,value_mm\nattractor_x,0,1\nattractor_y,0,2\n");
         assert!(compare_steps(&none.unwrap(), &samples).is_none());
