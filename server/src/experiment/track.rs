@@ -107,7 +107,8 @@ pub enum RestPoseArg {
 impl RestPoseArg {
     /// `effects` zeroed as this option asks, for the robot `params`, in an open-loop replay or
     /// not, given the file's first measured pose; returns the effects and the rest pose used
-    /// (`Plant` or `Measured`).
+    /// (`Plant` or `Measured`). An open-loop replay's effects are first
+    /// [`PlantEffects::for_open_loop_replay`]'s (its own dead time, if the calibration gives one).
     ///
     /// # Errors
     /// `measured` without a first measured pose, or a zero the plant cannot reach (naming the
@@ -119,12 +120,10 @@ impl RestPoseArg {
         open_loop: bool,
         first: Option<[f64; 2]>,
     ) -> anyhow::Result<(PlantEffects, Self)> {
-        let replayed;
-        let effects = if open_loop {
-            replayed = effects.for_open_loop_replay();
-            &replayed
+        let effects = &if open_loop {
+            effects.for_open_loop_replay()
         } else {
-            effects
+            *effects
         };
         let zero = match self {
             Self::Plant => None,

@@ -135,35 +135,38 @@ pub fn compare_steps(curves: &LongCurves, samples: &[TrackSample]) -> Option<Ste
             continue;
         }
         let t_final = (b - FINAL_BEFORE_END_SECS).max(a);
-        let at_final = inside
+        let k_final = inside
             .iter()
-            .rev()
-            .find(|s| s.t_secs <= t_final)
-            .unwrap_or(&inside[0]);
-        let sim = |s: &TrackSample| dist_mm([s.ee.x_m, s.ee.y_m], sp);
-        let closest = |f: &dyn Fn(&TrackSample) -> Option<f64>| {
-            inside.iter().filter_map(|s| f(s)).min_by(f64::total_cmp)
+            .rposition(|s| s.t_secs <= t_final)
+            .unwrap_or(0);
+        let times: Vec<f64> = inside.iter().map(|s| s.t_secs).collect();
+        let sim: Vec<Option<[f64; 2]>> =
+            inside.iter().map(|s| Some([s.ee.x_m, s.ee.y_m])).collect();
+        let real: Vec<Option<[f64; 2]>> = times.iter().map(|&t| real_at(t)).collect();
+        // Final distance, closest approach and settling time of one robot's path.
+        let describe = |path: &[Option<[f64; 2]>]| {
+            (
+                path[k_final].map(|p| dist_mm(p, sp)),
+                path.iter()
+                    .flatten()
+                    .map(|&p| dist_mm(p, sp))
+                    .min_by(f64::total_cmp),
+                settle_secs(a, &times[..=k_final], &path[..=k_final]),
+            )
         };
-        let upto: Vec<&TrackSample> = inside
-            .iter()
-            .copied()
-            .filter(|s| s.t_secs <= at_final.t_secs)
-            .collect();
-        let times: Vec<f64> = upto.iter().map(|s| s.t_secs).collect();
-        let sim_path: Vec<Option<[f64; 2]>> =
-            upto.iter().map(|s| Some([s.ee.x_m, s.ee.y_m])).collect();
-        let real_path: Vec<Option<[f64; 2]>> = upto.iter().map(|s| real_at(s.t_secs)).collect();
+        let (sim_final, sim_closest, sim_settle) = describe(&sim);
+        let (real_final_mm, real_closest_mm, real_settle_secs) = describe(&real);
         steps.push(StepComparison {
-            sim_settle_secs: settle_secs(a, &times, &sim_path).unwrap_or(f64::NAN),
-            real_settle_secs: settle_secs(a, &times, &real_path),
             step: k + 1,
             t_start_secs: a,
             t_end_secs: b,
             setpoint_mm: [sp[0] * 1e3, sp[1] * 1e3],
-            sim_final_mm: sim(at_final),
-            real_final_mm: real_at(at_final.t_secs).map(|p| dist_mm(p, sp)),
-            sim_closest_mm: closest(&|s| Some(sim(s))).unwrap_or(f64::NAN),
-            real_closest_mm: closest(&|s| real_at(s.t_secs).map(|p| dist_mm(p, sp))),
+            sim_final_mm: sim_final.unwrap_or(f64::NAN),
+            real_final_mm,
+            sim_closest_mm: sim_closest.unwrap_or(f64::NAN),
+            real_closest_mm,
+            sim_settle_secs: sim_settle.unwrap_or(f64::NAN),
+            real_settle_secs,
         });
     }
     let tol = SUCCESS_RADIUS_M * 1e3;
