@@ -204,6 +204,12 @@ pub struct TrackArgs {
     /// (`config/plant-fitted.toml`) or a plant-effects TOML file (`docs/plant.md`).
     #[arg(long, value_name = "nominal|fitted|FILE", default_value = "nominal")]
     pub plant: String,
+    /// track: the same run, with the same options, on a second plant (`nominal`, `fitted` or a
+    /// plant file): its RMS and how many times closer `--plant` is to the measured end effector
+    /// (`report.json` `comparison`), its trace in `trace-compare.csv` and its path in
+    /// `fig_track`; e.g. `--plant fitted --compare nominal` on a run the fit did not see.
+    #[arg(long, value_name = "nominal|fitted|FILE")]
+    pub compare: Option<String>,
     /// track: end effector of the robot.
     #[arg(long, value_enum, default_value = "attachment")]
     pub end_effector: EndEffectorArg,
@@ -380,6 +386,46 @@ pub struct TrackReport {
     pub final_attractor_error_mm: Option<f64>,
     /// Per setpoint step, simulated against real (a run that followed `setpoint_x/y`).
     pub steps: Option<StepsReport>,
+    /// The same run on the `--compare` plant (None without one).
+    pub comparison: Option<TrackComparison>,
+}
+
+/// The same run on the `--compare` plant, with the same options.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackComparison {
+    /// `nominal`, `fitted` or the plant file.
+    pub plant: String,
+    /// Its effects in force (after its own rest-pose calibration).
+    pub effects: PlantEffects,
+    /// The rest pose it used.
+    pub rest_pose: RestPoseArg,
+    /// Its RMS distance to the file's measured end effector, over the same window.
+    pub rms: Option<RmsError>,
+    /// Its RMS distance over `--plant`'s: above 1, `--plant` is that many times closer to the
+    /// measured end effector (None without an RMS, or if `--plant`'s is zero).
+    pub closer_by: Option<f64>,
+    /// Its mean distance from the attractor over the last 10 % of the run, mm (attractor mode).
+    pub final_attractor_error_mm: Option<f64>,
+    /// Its setpoint steps (a run that followed `setpoint_x/y`).
+    pub steps: Option<StepsReport>,
+}
+
+impl TrackComparison {
+    fn of(this: &TrackReport, other: &TrackReport) -> Self {
+        let closer_by = match (this.rms, other.rms) {
+            (Some(a), Some(b)) if a.distance_mm > 0.0 => Some(b.distance_mm / a.distance_mm),
+            _ => None,
+        };
+        Self {
+            plant: other.plant.clone(),
+            effects: other.effects,
+            rest_pose: other.rest_pose,
+            rms: other.rms,
+            closer_by,
+            final_attractor_error_mm: other.final_attractor_error_mm,
+            steps: other.steps.clone(),
+        }
+    }
 }
 
 /// A finished track run.
@@ -391,13 +437,26 @@ pub struct TrackRun {
     pub samples: Vec<TrackSample>,
     /// The measured end effector at each sample (where the file has it), m.
     pub measured_m: Vec<Option<[f64; 2]>>,
+    /// The same run on the `--compare` plant.
+    pub compared: Option<Box<TrackRun>>,
 }
 
-/// Runs `track` without writing anything.
+/// Runs `track` without writing anything: on `--plant`, and on `--compare` if given.
 ///
 /// # Errors
 /// Bad options or input files, or a failed simulation.
 pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
+    let mut run = simulate_on(args, &args.track.plant)?;
+    if let Some(other) = &args.track.compare {
+        let compared = simulate_on(args, other).with_context(|| format!("--compare {other}"))?;
+        run.report.comparison = Some(TrackComparison::of(&run.report, &compared.report));
+        run.compared = Some(Box::new(compared));
+    }
+    Ok(run)
+}
+
+/// Runs `track` on the plant `plant_arg` (as `--plant` names one).
+fn simulate_on(args: &ExperimentArgs, plant_arg: &str) -> anyhow::Result<TrackRun> {
     let t = &args.track;
     let window = match t.rms_window.as_deref() {
         None => None,
@@ -423,13 +482,13 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     if nozzle.is_some() && t.actuation.is_some() {
         bail!("--nozzle is for --attractor runs (an --actuation replay has no contact)");
     }
-    let plant_effects = load_plant(&t.plant)?;
+    let plant_effects = load_plant(plant_arg)?;
     let end_effector = t.end_effector;
     if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
         bail!("--payload-kg {}: must be in [0, 1] kg", t.payload_kg);
     }
     let params = with_payload(end_effector.params(), t.payload_kg);
-    let plant_name = t.plant.clone();
+    let plant_name = plant_arg.to_string();
     match (&t.attractor, &t.actuation) {
         (Some(path), None) => {
             let curves = LongCurves::read(path)?;
@@ -468,7 +527,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                 / tail.len().max(1) as f64;
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v5",
+                    schema: "softbci.track.v6",
                     mode: "attractor",
                     input: path.display().to_string(),
                     followed: Some(stem),
@@ -489,9 +548,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     nozzle,
                     final_attractor_error_mm: Some(final_err * 1e3),
                     steps,
+                    comparison: None,
                 },
                 samples,
                 measured_m,
+                compared: None,
             })
         }
         (None, Some(path)) => {
@@ -510,7 +571,7 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v5",
+                    schema: "softbci.track.v6",
                     mode: "actuation",
                     input: path.display().to_string(),
                     followed: None,
@@ -531,9 +592,11 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
                     nozzle: None,
                     final_attractor_error_mm: None,
                     steps: None,
+                    comparison: None,
                 },
                 samples,
                 measured_m: run.ee_m,
+                compared: None,
             })
         }
         (None, None) => bail!("track needs --attractor FILE or --actuation FILE"),
@@ -673,6 +736,9 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     if let Some(steps) = &r.steps {
         print!("{}", steps_table(steps));
     }
+    if let Some(c) = &r.comparison {
+        print!("{}", comparison_lines(&r.plant, c));
+    }
     println!(
         "simulated in {:.1} s wall; wrote {} files to {}",
         wall.elapsed().as_secs_f64(),
@@ -680,6 +746,38 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// What `run` prints about the `--compare` plant.
+fn comparison_lines(plant: &str, c: &TrackComparison) -> String {
+    let mut out = match (c.rms, c.closer_by) {
+        (Some(e), Some(k)) => format!(
+            "on the {} plant: RMS {:.2} mm (x {:.2}, y {:.2}); the {plant} plant is {k:.2}× as close\n",
+            c.plant, e.distance_mm, e.x_mm, e.y_mm
+        ),
+        (Some(e), None) => format!(
+            "on the {} plant: RMS {:.2} mm (x {:.2}, y {:.2})\n",
+            c.plant, e.distance_mm, e.x_mm, e.y_mm
+        ),
+        (None, _) => format!(
+            "on the {} plant: no RMS (the file has no measured end effector)\n",
+            c.plant
+        ),
+    };
+    if let Some(s) = &c.steps {
+        let mean = s.mean_abs_final_difference_mm.map_or(String::new(), |m| {
+            format!("; mean |final sim − real| {m:.1} mm")
+        });
+        out.push_str(&format!(
+            "on the {} plant, within {} mm: reached {}, at the end {} of {}{mean}\n",
+            c.plant,
+            s.tolerance_mm,
+            s.sim_reached,
+            s.sim_final_within,
+            s.steps.len()
+        ));
+    }
+    out
 }
 
 #[cfg(test)]
@@ -803,6 +901,69 @@ mod tests {
                 .unwrap();
         assert!(report["rms"]["distance_mm"].as_f64().unwrap() > 0.0);
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_second_plant_replays_the_same_run_and_the_report_says_how_many_times_closer_the_first_is()
+    {
+        // 113825 is the run the committed fit held out.
+        let file = robot_data().join("iser-2023/20230925_113825_tidy.csv");
+        let line = |plant: &str| {
+            format!(
+                "x track --actuation {} --end-effector none {plant}",
+                file.display()
+            )
+        };
+        let both = simulate(&args(&line("--plant fitted --compare nominal"))).unwrap();
+        let fitted = simulate(&args(&line("--plant fitted"))).unwrap();
+        let nominal = simulate(&args(&line("--plant nominal"))).unwrap();
+        assert!(fitted.report.comparison.is_none() && fitted.compared.is_none());
+        // Each path is the one its plant gives alone, to the bit (same code, same options).
+        assert_eq!(both.report.rms, fitted.report.rms);
+        let c = both.report.comparison.as_ref().unwrap();
+        assert_eq!(c.plant, "nominal");
+        assert_eq!(c.rms, nominal.report.rms);
+        assert_eq!(c.rest_pose, RestPoseArg::Plant);
+        assert_eq!(both.report.rest_pose, RestPoseArg::Measured);
+        let (f, n) = (
+            fitted.report.rms.unwrap().distance_mm,
+            nominal.report.rms.unwrap().distance_mm,
+        );
+        assert!((c.closer_by.unwrap() - n / f).abs() < 1e-12);
+        // The target for a run the fit did not see: at least twice as close.
+        assert!(c.closer_by.unwrap() > 2.0, "{c:?}");
+        let other = both.compared.as_ref().unwrap();
+        assert_eq!(other.samples.len(), both.samples.len());
+        let printed = comparison_lines("fitted", c);
+        assert!(
+            printed.starts_with(&format!("on the nominal plant: RMS {n:.2} mm"))
+                && printed.contains(&format!("the fitted plant is {:.2}× as close", n / f)),
+            "{printed}"
+        );
+        // trace-compare.csv is the nominal run's trace.csv, byte for byte.
+        let dir =
+            std::env::temp_dir().join(format!("softbci-track-compare-{}", std::process::id()));
+        let files = write_outputs(&dir, &both, false).unwrap();
+        assert!(files.iter().any(|f| f.ends_with("trace-compare.csv")));
+        let alone = dir.join("alone");
+        write_outputs(&alone, &nominal, false).unwrap();
+        let read = |p: PathBuf| std::fs::read_to_string(p).unwrap();
+        assert_eq!(
+            read(dir.join("trace-compare.csv")),
+            read(alone.join("trace.csv"))
+        );
+        let report: serde_json::Value =
+            serde_json::from_str(&read(dir.join("report.json"))).unwrap();
+        assert_eq!(report["schema"], "softbci.track.v6");
+        assert_eq!(report["comparison"]["plant"], "nominal");
+        assert!((report["comparison"]["closer_by"].as_f64().unwrap() - n / f).abs() < 1e-9);
+        let _ = std::fs::remove_dir_all(&dir);
+        // A comparison plant that cannot be read is refused, naming the option and the file.
+        let e = refused(&line("--plant fitted --compare /nonexistent/plant.toml"));
+        assert!(
+            e.contains("--compare /nonexistent/plant.toml") && e.contains("reading"),
+            "{e}"
+        );
     }
 
     #[test]

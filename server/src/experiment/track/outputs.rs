@@ -1,4 +1,5 @@
-//! What `softbci experiment track` writes: `report.json`, `trace.csv` and the figures.
+//! What `softbci experiment track` writes: `report.json`, `trace.csv` (and `trace-compare.csv`
+//! with `--compare`) and the figures.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -66,6 +67,7 @@ fn figure_trace(run: &TrackRun) -> Trace {
 const SIM: RGBColor = RGBColor(31, 90, 180);
 const MEASURED: RGBColor = RGBColor(200, 30, 30);
 const TARGET: RGBColor = RGBColor(3, 128, 82);
+const COMPARED: RGBColor = RGBColor(150, 150, 150);
 
 /// `fig_track`: x and y in mm over time, simulated, measured and (attractor mode) the attractor.
 fn draw_track<DB: DrawingBackend>(
@@ -79,6 +81,11 @@ where
 {
     let body = figures::titled(root, title)?;
     let areas = body.split_evenly((2, 1));
+    // With a comparison the two simulated paths are named by their plants.
+    let (sim_name, compared_name) = match &run.compared {
+        Some(c) => (plant_label(&run.report.plant), plant_label(&c.report.plant)),
+        None => ("simulated".to_string(), String::new()),
+    };
     for (axis, area) in areas.iter().enumerate() {
         let sim: Vec<(f64, f64)> = run
             .samples
@@ -105,22 +112,47 @@ where
         if !meas.is_empty() {
             series.push(("measured", MEASURED, meas));
         }
-        series.push(("simulated", SIM, sim));
+        if let Some(other) = &run.compared {
+            let path = other
+                .samples
+                .iter()
+                .map(|s| (s.t_secs, [s.ee.x_m, s.ee.y_m][axis] * 1e3))
+                .collect();
+            series.push((compared_name.as_str(), COMPARED, path));
+        }
+        series.push((sim_name.as_str(), SIM, sim));
         let name = if axis == 0 { "x [mm]" } else { "y [mm]" };
         figures::line_panel(area, trace, name, &series)?;
     }
     Ok(())
 }
 
+/// `nominal plant`, `fitted plant`, or a plant file's name.
+fn plant_label(plant: &str) -> String {
+    match plant {
+        "nominal" | "fitted" => format!("{plant} plant"),
+        file => Path::new(file)
+            .file_name()
+            .map_or_else(|| file.to_string(), |n| n.to_string_lossy().into_owned()),
+    }
+}
+
 fn write_track_figure(dir: &Path, run: &TrackRun, trace: &Trace) -> anyhow::Result<Vec<PathBuf>> {
     figures::register_font()?;
-    let title = match run.report.rms {
-        Some(r) => format!(
+    let r = &run.report;
+    let mut title = match r.rms {
+        Some(e) => format!(
             "track {} — {} plant, RMS {:.2} mm",
-            run.report.mode, run.report.plant, r.distance_mm
+            r.mode, r.plant, e.distance_mm
         ),
-        None => format!("track {} — {} plant", run.report.mode, run.report.plant),
+        None => format!("track {} — {} plant", r.mode, r.plant),
     };
+    if let Some(c) = &r.comparison {
+        title.push_str(&match c.rms {
+            Some(e) => format!(" ({} plant {:.2} mm)", c.plant, e.distance_mm),
+            None => format!(" (against the {} plant)", c.plant),
+        });
+    }
     let svg_path = dir.join("fig_track.svg");
     let mut svg = String::new();
     {
@@ -146,10 +178,14 @@ fn write_track_figure(dir: &Path, run: &TrackRun, trace: &Trace) -> anyhow::Resu
 pub fn write_outputs(dir: &Path, run: &TrackRun, draw: bool) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut files = Vec::new();
-    for (name, text) in [
+    let mut texts = vec![
         ("report.json", serde_json::to_string_pretty(&run.report)?),
         ("trace.csv", trace_csv(run)),
-    ] {
+    ];
+    if let Some(other) = &run.compared {
+        texts.push(("trace-compare.csv", trace_csv(other)));
+    }
+    for (name, text) in texts {
         let path = dir.join(name);
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
         files.push(path);
