@@ -967,7 +967,8 @@ mod tests {
     }
 
     #[test]
-    fn the_privileged_run_followed_on_the_nominal_plant_converges_and_reports_an_rms() {
+    fn the_privileged_run_followed_on_the_nominal_plant_converges_reports_its_steps_and_compares_a_second_plant()
+     {
         let file = robot_data().join("privileged_20231030_181558.csv");
         let a = args(&format!(
             "x track --attractor {} --gains isotropic",
@@ -1015,6 +1016,31 @@ mod tests {
         assert_eq!((steps.sim_reached, steps.sim_final_within), (9, 9));
         assert!(steps.steps[0].real_closest_mm.unwrap() < 2.0);
         assert!(steps.steps[3].real_closest_mm.unwrap() < 2.0);
+        // On a second plant the same steps are reported for it, and printed.
+        let both = simulate(&args(&format!(
+            "x track --attractor {} --gains isotropic --compare fitted",
+            file.display()
+        )))
+        .unwrap();
+        assert_eq!(both.report.steps.as_ref(), Some(steps));
+        let c = both.report.comparison.as_ref().unwrap();
+        let other = c.steps.as_ref().unwrap();
+        assert_eq!(other.steps.len(), 9);
+        assert_eq!(other.real_reached, Some(2));
+        assert!(
+            other.sim_reached < 9,
+            "the fitted plant is not the model: {other:?}"
+        );
+        let k = c.rms.unwrap().distance_mm / rms.distance_mm;
+        assert!((c.closer_by.unwrap() - k).abs() < 1e-12);
+        let printed = comparison_lines("nominal", c);
+        assert!(
+            printed.contains(&format!(
+                "on the fitted plant, within 2 mm: reached {}, at the end {} of 9",
+                other.sim_reached, other.sim_final_within
+            )),
+            "{printed}"
+        );
     }
 
     #[test]
