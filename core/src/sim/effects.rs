@@ -145,6 +145,17 @@ impl PlantEffects {
             {
                 return bad("servo.max_speed_rad_per_s", "must be positive");
             }
+            if let Some(w) = s.stall_twist_rad {
+                if !(w.is_finite() && w > 0.0 && w <= 100.0) {
+                    return bad("servo.stall_twist_rad", "must be in (0, 100] rad");
+                }
+                if s.max_speed_rad_per_s.is_none() {
+                    return bad(
+                        "servo.stall_twist_rad",
+                        "needs servo.max_speed_rad_per_s (the no-load speed)",
+                    );
+                }
+            }
             if let Some(n) = s.ticks_per_rev
                 && n < 16
             {

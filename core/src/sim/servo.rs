@@ -148,6 +148,14 @@ pub struct ServoConfig {
     /// said `_per_s` (`max_speed_rad_s`) still read.
     #[cfg_attr(feature = "serde", serde(default, alias = "max_speed_rad_s"))]
     pub max_speed_rad_per_s: Option<f64>,
+    /// Torque limit: the twist at which the rod's torsional load equals the servo's stall
+    /// torque, rad (None = no torque limit beyond the speed limit). The load is taken as a
+    /// torsional spring about the untwisted rod and the servo as a motor on its torque–speed
+    /// line, so while twisting further the speed limit falls linearly with the twist,
+    /// `max_speed_rad_per_s · (1 − |x| / stall_twist_rad)`, to a stall at this twist; untwisting,
+    /// which the load helps, keeps `max_speed_rad_per_s`. Needs `max_speed_rad_per_s`.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub stall_twist_rad: Option<f64>,
     /// Goal positions per revolution (None = continuous; the robot's servos: 4096).
     #[cfg_attr(feature = "serde", serde(default))]
     pub ticks_per_rev: Option<u32>,
@@ -166,6 +174,7 @@ impl Default for ServoConfig {
             time_constant_secs: 0.0,
             dead_time_secs: 0.0,
             max_speed_rad_per_s: None,
+            stall_twist_rad: None,
             ticks_per_rev: None,
             dead_band_rad: 0.0,
             step_secs: default_servo_step_secs(),
@@ -275,6 +284,14 @@ impl Servo {
             }
             let mut d = err * gain;
             if let Some(v) = c.max_speed_rad_per_s {
+                let x = self.angle_rad[j];
+                let v = match c.stall_twist_rad {
+                    // Twisting further, against the rod's torsional load.
+                    Some(stall) if d * x > 0.0 || (x == 0.0 && d != 0.0) => {
+                        v * (1.0 - x.abs() / stall).max(0.0)
+                    }
+                    _ => v,
+                };
                 d = d.clamp(-v * h_secs, v * h_secs);
             }
             self.angle_rad[j] += d;
@@ -412,6 +429,53 @@ mod tests {
         }
         // 0.2 s at 5.7 rad/s after the dead time (±1 update).
         assert!((s.angle_rad()[0] - 0.2 * 5.7).abs() <= 5.7e-3 + 1e-9);
+    }
+
+    #[test]
+    fn a_torque_limit_slows_twisting_towards_the_stall_twist_but_not_untwisting() {
+        let (v, stall, h) = (5.0, 4.0, 1e-3);
+        let c = ServoConfig {
+            max_speed_rad_per_s: Some(v),
+            stall_twist_rad: Some(stall),
+            ..ServoConfig::default()
+        };
+        let mut s = Servo::new(c, Vec2::zeros());
+        // Rod 1 towards 3 rad, rod 2 towards 5 rad, beyond its stall twist.
+        s.command(&Vec2::new(3.0, 5.0));
+        for _ in 0..500 {
+            s.advance(h);
+        }
+        // Speed v (1 − x / stall) per update: stall − x shrinks by (1 − v h / stall) each.
+        let exact = stall * (1.0 - (1.0 - v * h / stall).powi(500));
+        assert!(
+            (s.angle_rad()[0] - exact).abs() < 1e-12,
+            "{}",
+            s.angle_rad()
+        );
+        // The motor on its torque–speed line: x = stall (1 − e^(−v t / stall)), within 1e-3 rad.
+        let t = 0.5;
+        assert!((exact - stall * (1.0 - (-v * t / stall).exp())).abs() < 1e-3);
+        // Without the torque limit it would be at v t = 2.5 rad; here 1.86.
+        assert!(exact < 0.75 * v * t);
+        // It reaches 3 rad after stall / v · ln(stall / (stall − 3)) = 1.109 s, not 0.6 s.
+        let mut steps = 500;
+        while s.angle_rad()[0] < 3.0 - 1e-12 {
+            s.advance(h);
+            steps += 1;
+        }
+        let reached = f64::from(steps) * h;
+        assert!((reached - stall / v * 4f64.ln()).abs() < 2e-3, "{reached}");
+        // The other rod never passes its stall twist (after 11 s it is e^(−13.9) · 4 rad short).
+        for _ in 0..10_000 {
+            s.advance(h);
+        }
+        assert!(s.angle_rad()[1] < stall && s.angle_rad()[1] > stall - 1e-5);
+        // Untwisting, which the load helps, runs at the full speed: 1 rad in 0.2 s.
+        s.command(&Vec2::new(0.0, 0.0));
+        for _ in 0..200 {
+            s.advance(h);
+        }
+        assert!((s.angle_rad()[0] - 2.0).abs() < 1e-9, "{}", s.angle_rad());
     }
 
     #[test]

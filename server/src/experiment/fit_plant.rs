@@ -39,10 +39,11 @@ const fn bound(key: &'static str, lo: f64, hi: f64, start: f64) -> Bound {
 }
 
 /// Every parameter `fit-plant` can fit, with its bounds (`--fit-params` picks from these).
-pub const FITTABLE: [Bound; 22] = [
+pub const FITTABLE: [Bound; 23] = [
     bound("servo.dead_time_secs", 0.0, 0.3, 0.0),
     bound("servo.time_constant_secs", 0.0, 0.5, 0.02),
     bound("servo.max_speed_rad_per_s", 2.0, 40.0, 40.0),
+    bound("servo.stall_twist_rad", 3.5, 60.0, 60.0),
     bound("backlash.play_rad", 0.0, 0.4, 0.0),
     bound("mismatch.stiffness_scale", 0.8, 1.3, 1.0),
     bound("mismatch.stiffness_scale[0]", 0.8, 1.3, 1.0),
@@ -101,6 +102,13 @@ pub fn bounds_of(names: &[impl AsRef<str>]) -> anyhow::Result<Vec<Bound>> {
     }
     if out.is_empty() {
         bail!("--fit-params: name at least one parameter");
+    }
+    let named = |key: &str| out.iter().any(|b| b.key == key);
+    if named("servo.stall_twist_rad") && !named("servo.max_speed_rad_per_s") {
+        bail!(
+            "--fit-params: servo.stall_twist_rad needs servo.max_speed_rad_per_s (the no-load \
+             speed its torque limit scales)"
+        );
     }
     Ok(out)
 }
@@ -164,6 +172,10 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
             }
             "servo.time_constant_secs" => {
                 servo.time_constant_secs = v;
+                continue;
+            }
+            "servo.stall_twist_rad" => {
+                servo.stall_twist_rad = Some(v);
                 continue;
             }
             "mismatch.mass_scale" => {
@@ -428,7 +440,7 @@ pub const POLISH_WIDTH: f64 = 0.05;
 pub fn fit(
     bounds: &[Bound],
     train: &[&TidyRun],
-    closed_loop: Option<&LongCurves>,
+    closed_loop: Option<ClosedLoopTerm<'_>>,
     rest_pose: RestPose,
     search: Search,
 ) -> anyhow::Result<(Vec<f64>, PlantFit)> {
@@ -440,16 +452,21 @@ pub fn fit(
             b.key
         );
     }
-    let runs = train.len() + usize::from(closed_loop.is_some());
+    if let Some(c) = closed_loop
+        && !(c.weight.is_finite() && c.weight > 0.0 && c.weight <= 100.0)
+    {
+        bail!("--fit-closed-loop-weight {}: must be in (0, 100]", c.weight);
+    }
+    let runs = train.len() as f64 + closed_loop.map_or(0.0, |c| c.weight);
     let mean_rms = |e: &PlantEffects| -> anyhow::Result<f64> {
         let mut s = 0.0;
         for r in train {
             s += replay_rms_m(r, e)?;
         }
         if let Some(c) = closed_loop {
-            s += closed_loop_rms_m(c, e)?;
+            s += c.weight * closed_loop_rms_m(c.curves, e)?;
         }
-        Ok(s / runs.max(1) as f64)
+        Ok(s / runs.max(1.0))
     };
     let mut count = 0usize;
     let mut objective = |x: &[f64]| -> anyhow::Result<f64> {
@@ -490,6 +507,16 @@ pub fn fit(
         evaluations: count,
     };
     Ok((x, report))
+}
+
+/// The closed loop in the fit's objective: a BMI-study run followed by the plant, counted as
+/// `weight` runs (1: as one replay).
+#[derive(Debug, Clone, Copy)]
+pub struct ClosedLoopTerm<'a> {
+    /// The run (long format, with a measured end effector).
+    pub curves: &'a LongCurves,
+    /// How many runs it counts as in the mean, in (0, 100].
+    pub weight: f64,
 }
 
 /// One run's RMS for the nominal and the fitted plant.
@@ -616,7 +643,10 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     let (x, fit_report) = fit(
         &bounds,
         &train,
-        closed_loop.as_ref().map(|(_, c)| c),
+        closed_loop.as_ref().map(|(_, c)| ClosedLoopTerm {
+            curves: c,
+            weight: t.fit_closed_loop_weight,
+        }),
         rest_pose,
         Search {
             sweeps: t.fit_sweeps,
@@ -670,9 +700,15 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         "# Fitted by `softbci experiment fit-plant` to the iser-2023 closed-loop runs except {} \
          (held out){}{}; see docs/plant.md.\n",
         t.holdout,
-        closed_loop.as_ref().map_or(String::new(), |(p, _)| format!(
-            " and the closed loop of {p}"
-        )),
+        closed_loop.as_ref().map_or(String::new(), |(p, _)| {
+            let w = t.fit_closed_loop_weight;
+            let weight = if w == 1.0 {
+                String::new()
+            } else {
+                format!(" (counted as {w} runs, --fit-closed-loop-weight {w})")
+            };
+            format!(" and the closed loop of {p}{weight}")
+        }),
         t.fit_zero.header_note()
     );
     let toml_text = header + &toml::to_string(&effects)?;
@@ -785,20 +821,38 @@ mod tests {
         let (x, _) = fit(&bounds, &[&run], None, RestPose::Plant, search(2, 10)).unwrap();
         assert!((x[0] - 0.17).abs() < 0.01, "{x:?}");
         // With the closed loop the servo's comes out too: only a delay in the loop slows it.
-        let (x, _) = fit(
-            &bounds,
-            &[&run],
-            Some(&curves),
-            RestPose::Plant,
-            search(2, 10),
-        )
-        .unwrap();
+        let term = |weight| {
+            Some(ClosedLoopTerm {
+                curves: &curves,
+                weight,
+            })
+        };
+        let (x, _) = fit(&bounds, &[&run], term(1.0), RestPose::Plant, search(2, 10)).unwrap();
         assert!(
             (x[0] - 0.17).abs() < 0.01 && (x[1] - 0.05).abs() < 0.01,
             "replay dead time {}, dead time {}",
             x[0],
             x[1]
         );
+        // A weight counts the closed loop as that many runs in the mean (the nominal plant's
+        // objective, which the fit reports beside its own).
+        let nominal = PlantEffects::default();
+        let (replay, closed) = (
+            replay_rms_m(&run, &nominal).unwrap(),
+            closed_loop_rms_m(&curves, &nominal).unwrap(),
+        );
+        let (_, at_start) =
+            fit(&bounds, &[&run], term(3.0), RestPose::Plant, search(0, 1)).unwrap();
+        let weighted = (replay + 3.0 * closed) / 4.0 * 1e3;
+        assert!((at_start.nominal_train_rms_mm - weighted).abs() < 1e-9);
+        assert!(
+            (replay - closed).abs() > 1e-4,
+            "the weight must make a difference"
+        );
+        for bad in [0.0, -1.0, f64::NAN, 1e3] {
+            let e = fit(&bounds, &[&run], term(bad), RestPose::Plant, search(0, 1)).unwrap_err();
+            assert!(e.to_string().contains("--fit-closed-loop-weight"), "{e}");
+        }
         // The fitted file keeps it beside a zero it asks for.
         let e = fitted_effects(&bounds, &x, RestPose::Measured, &[&run]).unwrap();
         let c = e.calibration.unwrap();
@@ -910,6 +964,17 @@ mod tests {
             .to_string();
         assert!(e.contains("twice"), "{e}");
         assert!(bounds_of(&DEFAULT_FIT_PARAMS).is_ok());
+        // The torque limit scales the no-load speed, which must be fitted beside it.
+        let e = bounds_of(&["servo.stall_twist_rad"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("needs servo.max_speed_rad_per_s"), "{e}");
+        let b = bounds_of(&["servo.stall_twist_rad", "servo.max_speed_rad_per_s"]).unwrap();
+        let s = effects_of(&b, &[8.0, 6.0]).servo.unwrap();
+        assert_eq!(
+            (s.stall_twist_rad, s.max_speed_rad_per_s),
+            (Some(8.0), Some(6.0))
+        );
     }
 
     #[test]

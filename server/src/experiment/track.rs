@@ -262,6 +262,10 @@ pub struct TrackArgs {
         default_value = "../shared/data/robot/privileged_20231030_181558.csv"
     )]
     pub fit_closed_loop: String,
+    /// fit-plant: how many runs the closed loop counts as in the objective's mean (1: as one
+    /// replay; more weighs the closed-loop behaviour against the open-loop replays).
+    #[arg(long, value_name = "W", default_value_t = 1.0)]
+    pub fit_closed_loop_weight: f64,
     /// fit-plant: when a replay is zeroed at its run's first measured pose: `none`, `after` the
     /// fit (the written file asks for it), or `during` the fit as well.
     #[arg(long, value_enum, default_value = "after")]
@@ -817,6 +821,22 @@ mod tests {
             parse_plant("[mocap]\ndropout_probability = 1.5\n").unwrap_err()
         );
         assert!(e.contains("mocap.dropout_probability"), "{e}");
+        for (text, problem) in [
+            (
+                "[servo]\nstall_twist_rad = 5.0\n",
+                "needs servo.max_speed_rad_per_s",
+            ),
+            (
+                "[servo]\nmax_speed_rad_per_s = 6.0\nstall_twist_rad = -1.0\n",
+                "(0, 100] rad",
+            ),
+        ] {
+            let e = format!("{:#}", parse_plant(text).unwrap_err());
+            assert!(
+                e.contains("servo.stall_twist_rad") && e.contains(problem),
+                "{e}"
+            );
+        }
         let e = format!(
             "{:#}",
             parse_plant("[creep]\nfraction = [0.1, 1.0]\ntime_constant_secs = 2.0\n").unwrap_err()
