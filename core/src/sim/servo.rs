@@ -286,10 +286,9 @@ impl Servo {
             if let Some(v) = c.max_speed_rad_per_s {
                 let x = self.angle_rad[j];
                 let v = match c.stall_twist_rad {
-                    // Twisting further, against the rod's torsional load.
-                    Some(stall) if d * x > 0.0 || (x == 0.0 && d != 0.0) => {
-                        v * (1.0 - x.abs() / stall).max(0.0)
-                    }
+                    // Twisting further, against the rod's torsional load (from x = 0 the
+                    // factor is 1 either way).
+                    Some(stall) if d * x > 0.0 => v * (1.0 - x.abs() / stall).max(0.0),
                     _ => v,
                 };
                 d = d.clamp(-v * h_secs, v * h_secs);
