@@ -221,6 +221,21 @@ impl PlantEffects {
         self.calibration.map_or(RestPose::Plant, |c| c.rest_pose)
     }
 
+    /// Makes a replay ask `rest_pose` of these effects; [`RestPose::Plant`] adds no
+    /// `[calibration]` where there is none (it is what none asks).
+    pub fn set_rest_pose(&mut self, rest_pose: RestPose) {
+        match (&mut self.calibration, rest_pose) {
+            (Some(c), _) => c.rest_pose = rest_pose,
+            (None, RestPose::Plant) => {}
+            (None, RestPose::Measured) => {
+                self.calibration = Some(Calibration {
+                    rest_pose,
+                    ..Calibration::default()
+                });
+            }
+        }
+    }
+
     /// These effects with the rest shear and axial strain offsets (both rods alike) moved so
     /// that the untwisted robot rests with its end effector at `rest_m`: the session's zero, as
     /// taken from the first motion-capture frame before any command acts. Newton on the static

@@ -407,9 +407,7 @@ pub fn fitted_effects(
 ) -> anyhow::Result<PlantEffects> {
     let mut e = effects_of(bounds, x);
     if rest_pose == RestPose::Measured {
-        e.calibration
-            .get_or_insert_with(Calibration::default)
-            .rest_pose = rest_pose;
+        e.set_rest_pose(rest_pose);
         e = mean_zero(&e, train)?;
     }
     Ok(e)
@@ -656,19 +654,9 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     )?;
     let zeroed = t.fit_zero.in_file();
     let mut effects = fitted_effects(&bounds, &x, rest_pose, &train)?;
-    if zeroed == RestPose::Measured {
-        effects
-            .calibration
-            .get_or_insert_with(Calibration::default)
-            .rest_pose = zeroed;
-    }
-    let nominal_zeroed = PlantEffects {
-        calibration: Some(Calibration {
-            rest_pose: zeroed,
-            ..Calibration::default()
-        }),
-        ..PlantEffects::default()
-    };
+    effects.set_rest_pose(zeroed);
+    let mut nominal_zeroed = PlantEffects::default();
+    nominal_zeroed.set_rest_pose(zeroed);
     let mut per_run = Vec::new();
     for (id, r) in &runs {
         per_run.push(RunFit {

@@ -87,11 +87,13 @@ where
         None => ("simulated".to_string(), String::new()),
     };
     for (axis, area) in areas.iter().enumerate() {
-        let sim: Vec<(f64, f64)> = run
-            .samples
-            .iter()
-            .map(|s| (s.t_secs, [s.ee.x_m, s.ee.y_m][axis] * 1e3))
-            .collect();
+        // A simulated end effector's coordinate over time, mm.
+        let path = |r: &TrackRun| -> Vec<(f64, f64)> {
+            r.samples
+                .iter()
+                .map(|s| (s.t_secs, [s.ee.x_m, s.ee.y_m][axis] * 1e3))
+                .collect()
+        };
         let meas: Vec<(f64, f64)> = run
             .samples
             .iter()
@@ -113,14 +115,9 @@ where
             series.push(("measured", MEASURED, meas));
         }
         if let Some(other) = &run.compared {
-            let path = other
-                .samples
-                .iter()
-                .map(|s| (s.t_secs, [s.ee.x_m, s.ee.y_m][axis] * 1e3))
-                .collect();
-            series.push((compared_name.as_str(), COMPARED, path));
+            series.push((compared_name.as_str(), COMPARED, path(other)));
         }
-        series.push((sim_name.as_str(), SIM, sim));
+        series.push((sim_name.as_str(), SIM, path(run)));
         let name = if axis == 0 { "x [mm]" } else { "y [mm]" };
         figures::line_panel(area, trace, name, &series)?;
     }
