@@ -15,6 +15,11 @@ fn ones() -> [f64; 2] {
     [1.0, 1.0]
 }
 
+#[cfg(feature = "serde")]
+fn is_ones(v: &[f64; 2]) -> bool {
+    *v == ones()
+}
+
 /// How the plant's robot differs from the nominal parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -29,6 +34,15 @@ pub struct ParamMismatch {
     /// Leaves the robot at φ = 0 untouched.
     #[cfg_attr(feature = "serde", serde(default = "ones"))]
     pub twist_stiffness_scale: [f64; 2],
+    /// Factor on the shear stiffness of each rod (`S_sh_hat`, `C_S_sh`), on top of
+    /// `stiffness_scale`, with the bending–shear coupling `S_b_sh` scaled by its square root
+    /// (so the coupling keeps its share): a rod pair that resists sideways shear more (> 1) or
+    /// less than its axial and bending stiffness say. Left out of a written file when neutral.
+    #[cfg_attr(
+        feature = "serde",
+        serde(default = "ones", skip_serializing_if = "is_ones")
+    )]
+    pub shear_stiffness_scale: [f64; 2],
     /// Factor on the twist–elongation coupling `C_varepsilon` of each rod.
     #[cfg_attr(feature = "serde", serde(default = "ones"))]
     pub elongation_scale: [f64; 2],
@@ -51,6 +65,7 @@ impl Default for ParamMismatch {
         Self {
             stiffness_scale: ones(),
             twist_stiffness_scale: ones(),
+            shear_stiffness_scale: ones(),
             elongation_scale: ones(),
             kappa_b_eq_offset_per_m: [0.0; 2],
             sigma_sh_eq_offset: [0.0; 2],
@@ -73,11 +88,15 @@ impl ParamMismatch {
     pub fn validate(&self) -> Result<(), EffectsError> {
         let bad =
             |key: &'static str, problem: &'static str| Err(EffectsError::Invalid { key, problem });
-        let scales: [(&'static str, &[f64]); 4] = [
+        let scales: [(&'static str, &[f64]); 5] = [
             ("mismatch.stiffness_scale", &self.stiffness_scale),
             (
                 "mismatch.twist_stiffness_scale",
                 &self.twist_stiffness_scale,
+            ),
+            (
+                "mismatch.shear_stiffness_scale",
+                &self.shear_stiffness_scale,
             ),
             ("mismatch.elongation_scale", &self.elongation_scale),
             (
@@ -116,13 +135,14 @@ impl ParamMismatch {
         }
         for j in 0..2 {
             let s = self.stiffness_scale[j];
+            let sh = self.shear_stiffness_scale[j];
             p.s_b_hat[j] *= s;
-            p.s_sh_hat[j] *= s;
+            p.s_sh_hat[j] *= s * sh;
             p.s_a_hat[j] *= s;
-            p.s_b_sh[j] *= s;
+            p.s_b_sh[j] *= s * sh.sqrt();
             let st = s * self.twist_stiffness_scale[j];
             p.c_s_b[j] *= st;
-            p.c_s_sh[j] *= st;
+            p.c_s_sh[j] *= st * sh;
             p.c_s_a[j] *= st;
             p.c_varepsilon[j] *= self.elongation_scale[j];
             p.kappa_b_eq[j] += self.kappa_b_eq_offset_per_m[j];
@@ -230,6 +250,48 @@ mod tests {
     }
 
     #[test]
+    fn a_stiffer_shear_leaves_the_untwisted_robot_and_the_coupling_share_alone_and_shears_less_when_bent()
+     {
+        let nominal = HsaParams::default();
+        let m = ParamMismatch {
+            stiffness_scale: [0.9, 0.9],
+            shear_stiffness_scale: [2.0, 2.0],
+            ..ParamMismatch::default()
+        };
+        let p = m.apply(&nominal);
+        for j in 0..2 {
+            assert!((p.s_sh_hat[j] / nominal.s_sh_hat[j] - 1.8).abs() < 1e-15);
+            assert!((p.c_s_sh[j] / nominal.c_s_sh[j] - 1.8).abs() < 1e-15);
+            assert!((p.s_b_sh[j] / nominal.s_b_sh[j] - 0.9 * 2f64.sqrt()).abs() < 1e-15);
+            assert_eq!(p.s_a_hat[j], nominal.s_a_hat[j] * 0.9);
+            assert_eq!(p.s_b_hat[j], nominal.s_b_hat[j] * 0.9);
+            // The coupling's share S_b_sh / √(S_b S_sh) is kept.
+            let share = |q: &HsaParams| q.s_b_sh[j] / (q.s_b_hat[j] * q.s_sh_hat[j]).sqrt();
+            assert!((share(&p) / share(&nominal) - 1.0).abs() < 1e-12);
+        }
+        let stiff_only = ParamMismatch {
+            stiffness_scale: [0.9, 0.9],
+            ..ParamMismatch::default()
+        }
+        .apply(&nominal);
+        // Untwisted, the robot does not shear, so the shear stiffness changes nothing.
+        let (q_a, _) = equilibrium(&p, Vec2::zeros());
+        let (q_b, _) = equilibrium(&stiff_only, Vec2::zeros());
+        assert!((q_a - q_b).abs().max() < 1e-12, "{q_a} vs {q_b}");
+        // Bent by unequal twists, the stiffer-shear robot shears less.
+        let phi = Vec2::new(3.0, 0.5);
+        let (q_a, _) = equilibrium(&p, phi);
+        let (q_b, _) = equilibrium(&stiff_only, phi);
+        assert!(q_b[1].abs() > 1e-4, "the bent robot should shear: {q_b}");
+        assert!(
+            q_a[1].abs() < 0.9 * q_b[1].abs(),
+            "shear strain {} vs {}",
+            q_a[1],
+            q_b[1]
+        );
+    }
+
+    #[test]
     fn validation_names_the_key() {
         let m = ParamMismatch {
             stiffness_scale: [1.0, 0.0],
@@ -250,6 +312,17 @@ mod tests {
             m.validate(),
             Err(EffectsError::Invalid {
                 key: "mismatch.twist_stiffness_scale",
+                ..
+            })
+        ));
+        let m = ParamMismatch {
+            shear_stiffness_scale: [f64::INFINITY, 1.0],
+            ..ParamMismatch::default()
+        };
+        assert!(matches!(
+            m.validate(),
+            Err(EffectsError::Invalid {
+                key: "mismatch.shear_stiffness_scale",
                 ..
             })
         ));

@@ -39,7 +39,7 @@ const fn bound(key: &'static str, lo: f64, hi: f64, start: f64) -> Bound {
 }
 
 /// Every parameter `fit-plant` can fit, with its bounds (`--fit-params` picks from these).
-pub const FITTABLE: [Bound; 23] = [
+pub const FITTABLE: [Bound; 26] = [
     bound("servo.dead_time_secs", 0.0, 0.3, 0.0),
     bound("servo.time_constant_secs", 0.0, 0.5, 0.02),
     bound("servo.max_speed_rad_per_s", 2.0, 40.0, 40.0),
@@ -51,6 +51,9 @@ pub const FITTABLE: [Bound; 23] = [
     bound("mismatch.twist_stiffness_scale", 0.1, 2.0, 1.0),
     bound("mismatch.twist_stiffness_scale[0]", 0.1, 2.0, 1.0),
     bound("mismatch.twist_stiffness_scale[1]", 0.1, 2.0, 1.0),
+    bound("mismatch.shear_stiffness_scale", 0.25, 4.0, 1.0),
+    bound("mismatch.shear_stiffness_scale[0]", 0.25, 4.0, 1.0),
+    bound("mismatch.shear_stiffness_scale[1]", 0.25, 4.0, 1.0),
     bound("mismatch.sigma_a_eq_offset", -0.03, 0.03, 0.0),
     bound("mismatch.elongation_scale", 0.85, 1.15, 1.0),
     bound("mismatch.elongation_scale[0]", 0.85, 1.15, 1.0),
@@ -185,6 +188,7 @@ pub fn effects_of(bounds: &[Bound], x: &[f64]) -> PlantEffects {
             "backlash.play_rad" => play,
             "mismatch.stiffness_scale" => &mut m.stiffness_scale,
             "mismatch.twist_stiffness_scale" => &mut m.twist_stiffness_scale,
+            "mismatch.shear_stiffness_scale" => &mut m.shear_stiffness_scale,
             "mismatch.sigma_a_eq_offset" => &mut m.sigma_a_eq_offset,
             "mismatch.elongation_scale" => &mut m.elongation_scale,
             "mismatch.sigma_sh_eq_offset" => &mut m.sigma_sh_eq_offset,
@@ -963,6 +967,12 @@ mod tests {
             (s.stall_twist_rad, s.max_speed_rad_per_s),
             (Some(8.0), Some(6.0))
         );
+        let b = bounds_of(&["mismatch.shear_stiffness_scale[1]"]).unwrap();
+        let m = effects_of(&b, &[2.5]).mismatch.unwrap();
+        assert_eq!(m.shear_stiffness_scale, [1.0, 2.5]);
+        let b = bounds_of(&["mismatch.shear_stiffness_scale"]).unwrap();
+        let m = effects_of(&b, &[0.5]).mismatch.unwrap();
+        assert_eq!(m.shear_stiffness_scale, [0.5, 0.5]);
     }
 
     #[test]

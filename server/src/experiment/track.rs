@@ -818,6 +818,24 @@ mod tests {
         assert!(e.contains("mismatch.stiffness_scale"), "{e}");
         let e = format!(
             "{:#}",
+            parse_plant("[mismatch]\nshear_stiffness_scale = [1.0, 0.0]\n").unwrap_err()
+        );
+        assert!(e.contains("mismatch.shear_stiffness_scale"), "{e}");
+        // A shear factor reads, and a written file leaves it out only where it is neutral.
+        let sheared = parse_plant("[mismatch]\nshear_stiffness_scale = [2.0, 1.5]\n").unwrap();
+        assert_eq!(sheared.mismatch.unwrap().shear_stiffness_scale, [2.0, 1.5]);
+        let written = toml::to_string(&sheared).unwrap();
+        assert!(
+            written.contains("shear_stiffness_scale = [2.0, 1.5]"),
+            "{written}"
+        );
+        assert_eq!(parse_plant(&written).unwrap(), sheared);
+        let plain = parse_plant("[mismatch]\nstiffness_scale = [0.9, 0.9]\n").unwrap();
+        let written = toml::to_string(&plain).unwrap();
+        assert!(!written.contains("shear"), "{written}");
+        assert_eq!(parse_plant(&written).unwrap(), plain);
+        let e = format!(
+            "{:#}",
             parse_plant("[mocap]\ndropout_probability = 1.5\n").unwrap_err()
         );
         assert!(e.contains("mocap.dropout_probability"), "{e}");
