@@ -551,6 +551,25 @@ pub struct FitPlantReport {
     pub runs: Vec<RunFit>,
 }
 
+/// The printed line of one run: its RMS on both plants and how many times closer the fitted
+/// plant is (nominal / fitted, the issue's "at least twice as close"), also against the nominal
+/// plant given the same zero where the fitted plant zeroes the run.
+fn run_line(r: &RunFit) -> String {
+    let closer = |nominal: f64| nominal / r.fitted_rms_mm;
+    format!(
+        "{}{}: nominal {:.2} mm, fitted {:.2} mm ({:.2}× as close){}",
+        r.run,
+        if r.held_out { " (held out)" } else { "" },
+        r.nominal_rms_mm,
+        r.fitted_rms_mm,
+        closer(r.nominal_rms_mm),
+        r.nominal_zeroed_rms_mm.map_or(String::new(), |z| format!(
+            " (nominal with the same zero {z:.2} mm: {:.2}×)",
+            closer(z)
+        ))
+    )
+}
+
 /// The tidy runs of a folder, split into those `fit-plant` replays and those it cannot.
 #[derive(Debug, Clone, Default)]
 pub struct RunFolder {
@@ -717,16 +736,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&report)?,
     )?;
     for r in &report.runs {
-        println!(
-            "{}{}: nominal {:.2} mm, fitted {:.2} mm{}",
-            r.run,
-            if r.held_out { " (held out)" } else { "" },
-            r.nominal_rms_mm,
-            r.fitted_rms_mm,
-            r.nominal_zeroed_rms_mm.map_or(String::new(), |z| format!(
-                " (nominal with the same zero {z:.2} mm)"
-            ))
-        );
+        println!("{}", run_line(r));
     }
     for steps in report.runs.iter().filter_map(|r| r.steps.as_ref()) {
         print!(
@@ -973,6 +983,29 @@ mod tests {
         let b = bounds_of(&["mismatch.shear_stiffness_scale"]).unwrap();
         let m = effects_of(&b, &[0.5]).mismatch.unwrap();
         assert_eq!(m.shear_stiffness_scale, [0.5, 0.5]);
+    }
+
+    #[test]
+    fn a_run_s_line_says_how_many_times_closer_the_fitted_plant_is_with_and_without_the_zero() {
+        let mut r = RunFit {
+            run: "20230925_113825".into(),
+            held_out: true,
+            nominal_rms_mm: 2.25,
+            fitted_rms_mm: 0.75,
+            nominal_zeroed_rms_mm: Some(1.8),
+            steps: None,
+        };
+        assert_eq!(
+            run_line(&r),
+            "20230925_113825 (held out): nominal 2.25 mm, fitted 0.75 mm (3.00× as close) \
+             (nominal with the same zero 1.80 mm: 2.40×)"
+        );
+        r.held_out = false;
+        r.nominal_zeroed_rms_mm = None;
+        assert_eq!(
+            run_line(&r),
+            "20230925_113825: nominal 2.25 mm, fitted 0.75 mm (3.00× as close)"
+        );
     }
 
     #[test]
