@@ -169,6 +169,15 @@ mod tests {
         (s.q, m.fk_ee(&s.q))
     }
 
+    /// The equilibrium strains of two parameter sets at the same twist.
+    fn equilibria(
+        a: &HsaParams,
+        b: &HsaParams,
+        phi: Vec2,
+    ) -> (crate::model::Vec3, crate::model::Vec3) {
+        (equilibrium(a, phi).0, equilibrium(b, phi).0)
+    }
+
     #[test]
     fn neutral_mismatch_is_an_identical_copy() {
         let p = HsaParams::default();
@@ -185,8 +194,7 @@ mod tests {
             ..ParamMismatch::default()
         }
         .apply(&nominal);
-        let (q0, _) = equilibrium(&nominal, Vec2::zeros());
-        let (q1, _) = equilibrium(&stiff, Vec2::zeros());
+        let (q0, q1) = equilibria(&nominal, &stiff, Vec2::zeros());
         assert!(q0[2].abs() > 1e-3, "gravity should stretch the rods: {q0}");
         assert!(
             (q1[2] / q0[2] - 1.0 / 1.1).abs() < 1e-6,
@@ -234,13 +242,11 @@ mod tests {
             ..ParamMismatch::default()
         }
         .apply(&nominal);
-        let (q_a, _) = equilibrium(&p, Vec2::zeros());
-        let (q_b, _) = equilibrium(&stiff_only, Vec2::zeros());
+        let (q_a, q_b) = equilibria(&p, &stiff_only, Vec2::zeros());
         assert!((q_a - q_b).abs().max() < 1e-12, "{q_a} vs {q_b}");
         // Twisted, the axial stiffness grows less, so gravity stretches the rods further.
         let phi = Vec2::new(3.0, 3.0);
-        let (q_a, _) = equilibrium(&p, phi);
-        let (q_b, _) = equilibrium(&stiff_only, phi);
+        let (q_a, q_b) = equilibria(&p, &stiff_only, phi);
         assert!(
             q_a[2] > q_b[2] + 1e-5,
             "axial strain {} vs {}",
@@ -275,13 +281,11 @@ mod tests {
         }
         .apply(&nominal);
         // Untwisted, the robot does not shear, so the shear stiffness changes nothing.
-        let (q_a, _) = equilibrium(&p, Vec2::zeros());
-        let (q_b, _) = equilibrium(&stiff_only, Vec2::zeros());
+        let (q_a, q_b) = equilibria(&p, &stiff_only, Vec2::zeros());
         assert!((q_a - q_b).abs().max() < 1e-12, "{q_a} vs {q_b}");
         // Bent by unequal twists, the stiffer-shear robot shears less.
         let phi = Vec2::new(3.0, 0.5);
-        let (q_a, _) = equilibrium(&p, phi);
-        let (q_b, _) = equilibrium(&stiff_only, phi);
+        let (q_a, q_b) = equilibria(&p, &stiff_only, phi);
         assert!(q_b[1].abs() > 1e-4, "the bent robot should shear: {q_b}");
         assert!(
             q_a[1].abs() < 0.9 * q_b[1].abs(),
