@@ -1,8 +1,8 @@
 //! Conformance against the reference vectors of the original implementation
 //! (`shared/reference/`, format and tolerances in its README).
 //!
-//! The directory is `$SOFTBCI_REFERENCE_DIR` (a relative path is taken from the workspace root)
-//! or `../shared/reference` from the workspace root. Every `*.json` file is read and recognised
+//! The directory is `$SOFTBCI_REFERENCE_DIR` (a relative path is taken from the workspace root),
+//! else `reference/` in `$SOFTBCI_SHARED_DIR`, else `../shared/reference` from the workspace root. Every `*.json` file is read and recognised
 //! by its structure, every case in it is checked, whatever the number or names of the cases;
 //! an unrecognised file fails the test. Prints `reference: <N> cases checked from <dir>`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -21,7 +21,7 @@ mod steady;
 mod support;
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
@@ -82,6 +82,33 @@ fn reference_vectors() {
         ck.failures.len(),
         ck.comparisons,
         ck.failures.join("\n")
+    );
+}
+
+#[test]
+fn reference_dir_is_its_variable_else_the_shared_folder_s_else_beside_the_root() {
+    // Paths that do not exist, so `canonicalize` leaves them as joined.
+    let root = Path::new("/nonexistent-softbci-root/ws");
+    let os = |s: &str| Some(std::ffi::OsString::from(s));
+    assert_eq!(
+        reference_dir_from(root, os("/r/ref"), os("/s/shared")),
+        PathBuf::from("/r/ref")
+    );
+    assert_eq!(
+        reference_dir_from(root, os("rel/ref"), None),
+        root.join("rel/ref")
+    );
+    assert_eq!(
+        reference_dir_from(root, None, os("/s/shared")),
+        PathBuf::from("/s/shared/reference")
+    );
+    assert_eq!(
+        reference_dir_from(root, None, os("../sh")),
+        PathBuf::from("../sh/reference")
+    );
+    assert_eq!(
+        reference_dir_from(root, None, None),
+        root.join("../shared/reference")
     );
 }
 

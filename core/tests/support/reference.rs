@@ -89,12 +89,36 @@ pub fn coriolis_noise(kappa_eff: f64, qd: &Vec3, unit_roundoff: f64) -> f64 {
 
 // ------------------------------------------------------------------------------------------------
 
+/// `$SOFTBCI_REFERENCE_DIR` (a relative path from the workspace root), else `reference/` in
+/// `$SOFTBCI_SHARED_DIR` (the shared folder every other data test reads, taken as they take it:
+/// a relative path from the test's working directory), else `../shared/reference` beside the
+/// workspace root (as in CI).
 pub fn reference_dir() -> PathBuf {
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let dir = match std::env::var_os("SOFTBCI_REFERENCE_DIR") {
-        Some(d) if Path::new(&d).is_absolute() => PathBuf::from(d),
-        Some(d) => workspace.join(d),
-        None => workspace.join("../shared/reference"),
+    reference_dir_from(
+        &workspace,
+        std::env::var_os("SOFTBCI_REFERENCE_DIR"),
+        std::env::var_os("SOFTBCI_SHARED_DIR"),
+    )
+}
+
+/// [`reference_dir`] with the workspace root and the two variables given.
+pub fn reference_dir_from(
+    workspace: &Path,
+    reference: Option<std::ffi::OsString>,
+    shared: Option<std::ffi::OsString>,
+) -> PathBuf {
+    let from_workspace = |d: std::ffi::OsString| {
+        if Path::new(&d).is_absolute() {
+            PathBuf::from(d)
+        } else {
+            workspace.join(d)
+        }
+    };
+    let dir = match (reference, shared) {
+        (Some(d), _) => from_workspace(d),
+        (None, Some(s)) => PathBuf::from(s).join("reference"),
+        (None, None) => workspace.join("../shared/reference"),
     };
     dir.canonicalize().unwrap_or(dir)
 }
