@@ -103,7 +103,18 @@ pub struct Calibration {
     /// loop has the servo's own. [`PlantEffects::for_open_loop_replay`] puts it in place.
     #[cfg_attr(feature = "serde", serde(default))]
     pub replay_dead_time_secs: Option<f64>,
+    /// Where the nozzle that a logged run pressed was: the centre of its cap at rest, base
+    /// frame, m (None: not known, and a replay that presses one uses the ADL task's own). The
+    /// BMI study did not record it; `softbci experiment fit-plant` fits it to the ADL run's
+    /// contact. It belongs to that run's rig, not to the robot: it changes nothing but where a
+    /// replayed run finds its nozzle.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub nozzle_centre_m: Option<[f64; 2]>,
 }
+
+/// The nozzle centres a plant file may give ([`Calibration::nozzle_centre_m`]): within the
+/// robot's reach, |x| ≤ 0.1 m and y in [0.05, 0.3] m.
+pub const NOZZLE_CENTRE_RANGE_M: ([f64; 2], [f64; 2]) = ([-0.1, 0.05], [0.1, 0.3]);
 
 impl PlantEffects {
     /// True if no effect is on (a [`Calibration`] alone leaves the plant nominal: it acts only
@@ -186,6 +197,15 @@ impl PlantEffects {
             && !(d.is_finite() && (0.0..=1.0).contains(&d))
         {
             return bad("calibration.replay_dead_time_secs", "must be in [0, 1] s");
+        }
+        if let Some(c) = self.calibration.and_then(|c| c.nozzle_centre_m) {
+            let (lo, hi) = NOZZLE_CENTRE_RANGE_M;
+            if !(0..2).all(|i| c[i].is_finite() && (lo[i]..=hi[i]).contains(&c[i])) {
+                return bad(
+                    "calibration.nozzle_centre_m",
+                    "must be within the robot's reach: |x| <= 0.1 m, y in [0.05, 0.3] m",
+                );
+            }
         }
         if let Some(m) = &self.mocap {
             m.validate()?;
@@ -997,6 +1017,7 @@ mod tests {
             calibration: Some(Calibration {
                 rest_pose: RestPose::Measured,
                 replay_dead_time_secs: replay,
+                nozzle_centre_m: None,
             }),
             ..PlantEffects::default()
         };
@@ -1044,6 +1065,41 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn a_nozzle_centre_must_be_within_reach_and_leaves_the_plant_nominal() {
+        let with = |c: [f64; 2]| PlantEffects {
+            calibration: Some(Calibration {
+                nozzle_centre_m: Some(c),
+                ..Calibration::default()
+            }),
+            ..PlantEffects::default()
+        };
+        for ok in [[0.005, 0.146], [-0.1, 0.05], [0.1, 0.3]] {
+            assert!(with(ok).validate().is_ok(), "{ok:?}");
+            assert!(with(ok).is_nominal(), "{ok:?}");
+            assert_eq!(with(ok).for_open_loop_replay(), with(ok));
+        }
+        for bad in [
+            [f64::NAN, 0.146],
+            [0.005, f64::INFINITY],
+            [0.11, 0.146],
+            [-0.11, 0.146],
+            [0.0, 0.049],
+            [0.0, 0.31],
+        ] {
+            assert!(
+                matches!(
+                    with(bad).validate(),
+                    Err(EffectsError::Invalid {
+                        key: "calibration.nozzle_centre_m",
+                        ..
+                    })
+                ),
+                "{bad:?}"
+            );
+        }
     }
 
     #[test]

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde::Serialize;
 use softbci_core::control::ImpedanceGains;
+use softbci_core::experiment::adl::ButtonConfig;
 use softbci_core::model::HsaParams;
 use softbci_core::sim::effects::{Calibration, EffectPlant, PlantEffects, RestPose, TrackSample};
 use softbci_core::sim::mismatch::ParamMismatch;
@@ -288,6 +289,99 @@ pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow:
     Ok(closed_loop_track(curves, effects)?.1)
 }
 
+/// The contact stage of the fit: a BMI-study run that pressed a nozzle, followed from its
+/// first measured point (`track --start measured --nozzle adl`), whose RMS over `window` fixes
+/// where the nozzle was ([`Calibration::nozzle_centre_m`]) with the plant fixed.
+#[derive(Debug, Clone, Copy)]
+pub struct ContactTerm<'a> {
+    /// The run (long format, with a measured end effector).
+    pub curves: &'a LongCurves,
+    /// The gains the run is followed with.
+    pub gains: ImpedanceGains,
+    /// The contact: the part of the run's time the RMS is taken over, s.
+    pub window: [f64; 2],
+}
+
+/// Bounds of the fitted nozzle's depth, mm: how far the cap's centre sits from the ADL task's
+/// along its pressing direction (positive: farther in, away from the robot).
+pub const NOZZLE_DEPTH_BOUNDS_MM: (f64, f64) = (-10.0, 6.0);
+
+/// Golden-section evaluations of the nozzle's depth (its bracket to about 0.05 mm).
+pub const NOZZLE_DEPTH_EVALS: usize = 14;
+
+/// The nozzle centre (m) at `depth_m` from the ADL task's along its pressing direction.
+#[must_use]
+pub fn nozzle_at_depth(depth_m: f64) -> [f64; 2] {
+    let b = ButtonConfig::default();
+    let (s, c) = b.push_dir_rad.sin_cos();
+    [b.centre_m[0] + depth_m * c, b.centre_m[1] + depth_m * s]
+}
+
+/// The plant `effects` following the contact run `c` with the nozzle's cap at `centre_m`: the
+/// trace and the RMS distance (m) to the measured end effector over `window` (the whole run if
+/// None).
+///
+/// # Errors
+/// A failed simulation, an unusable centre, or a file without a measured end effector.
+pub fn contact_track(
+    c: &ContactTerm<'_>,
+    effects: &PlantEffects,
+    centre_m: [f64; 2],
+    window: Option<[f64; 2]>,
+) -> anyhow::Result<(Vec<TrackSample>, f64)> {
+    let params = HsaParams::fpu_with_end_effector();
+    let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
+    let (samples, rms) = super::track::follow_attractor(
+        c.curves,
+        &mut plant,
+        params,
+        c.gains,
+        50.0,
+        &super::track::FollowOptions {
+            start: super::track::StartArg::Measured,
+            window,
+            nozzle: Some(ButtonConfig {
+                centre_m,
+                ..ButtonConfig::default()
+            }),
+        },
+    )?;
+    let Some(rms) = rms else {
+        bail!("the contact run has no measured end effector in its window");
+    };
+    Ok((samples, rms.distance_mm * 1e-3))
+}
+
+/// The nozzle depth (m, [`nozzle_at_depth`]) that brings `effects` closest to the contact run
+/// `c` over its window, by golden section within [`NOZZLE_DEPTH_BOUNDS_MM`] (`evals`
+/// evaluations, the task's own place counted as seen); returns the centre it gives, the depth,
+/// its RMS (m) and the number of simulations.
+///
+/// Only the depth is fitted: across the pressing direction the cap is flat, so the run tells
+/// where it is only through its rounded edge, which the cap model does not claim to match.
+///
+/// # Errors
+/// A bad window or a failed simulation.
+pub fn fit_nozzle(
+    c: &ContactTerm<'_>,
+    effects: &PlantEffects,
+    evals: usize,
+) -> anyhow::Result<([f64; 2], f64, f64, usize)> {
+    let [a, b] = c.window;
+    if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
+        bail!("--fit-contact-window {a},{b}: give START,END seconds with 0 <= START < END");
+    }
+    let mut count = 0usize;
+    let mut objective = |depth_m: f64| -> anyhow::Result<f64> {
+        count += 1;
+        Ok(contact_track(c, effects, nozzle_at_depth(depth_m), Some(c.window))?.1)
+    };
+    let f0 = objective(0.0)?;
+    let (lo, hi) = NOZZLE_DEPTH_BOUNDS_MM;
+    let (depth, rms) = golden(&mut objective, lo * 1e-3, hi * 1e-3, evals, 0.0, f0)?;
+    Ok((nozzle_at_depth(depth), depth, rms, count))
+}
+
 /// Minimises `f` over `[lo, hi]` by golden-section search with `evals` evaluations; returns the
 /// best point seen and its value (the start `x0`, `f0` counts as seen).
 fn golden(
@@ -549,6 +643,149 @@ pub struct FitPlantReport {
     pub fit: PlantFit,
     /// Per run.
     pub runs: Vec<RunFit>,
+    /// The contact stage (None with `--fit-contact none`).
+    pub contact: Option<ContactFit>,
+}
+
+/// The contact stage of `fit-plant`: where the nozzle was, fitted to a run's contact.
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactFit {
+    /// The run.
+    pub run: String,
+    /// The gains it was followed with.
+    pub gains: super::GainsArg,
+    /// The part of the run fitted, s.
+    pub window_secs: [f64; 2],
+    /// The fitted centre of the nozzle's cap, mm.
+    pub nozzle_centre_mm: [f64; 2],
+    /// The fitted depth: how far the centre is from the ADL task's along the pressing
+    /// direction, mm (positive: farther in).
+    pub depth_mm: f64,
+    /// The ADL task's centre, mm.
+    pub task_centre_mm: [f64; 2],
+    /// The pressing direction, from the base x axis, rad.
+    pub push_dir_rad: f64,
+    /// The depth's bounds, mm.
+    pub depth_bounds_mm: (f64, f64),
+    /// Simulations of the run the search took.
+    pub evaluations: usize,
+    /// RMS by part of the run.
+    pub parts: Vec<ContactPart>,
+}
+
+/// One part of the contact run: RMS distance to the measured end effector on both plants, each
+/// with the ADL task's nozzle and with the fitted one, mm.
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactPart {
+    /// Which part: `whole run`, `before the contact`, `the contact (fitted)`, `after the contact`.
+    pub part: &'static str,
+    /// Its time, s.
+    pub window_secs: [f64; 2],
+    /// The nominal plant, the task's nozzle.
+    pub nominal_rms_mm: f64,
+    /// The nominal plant, the fitted nozzle.
+    pub nominal_fitted_nozzle_rms_mm: f64,
+    /// The fitted plant, the task's nozzle.
+    pub fitted_task_nozzle_rms_mm: f64,
+    /// The fitted plant, the fitted nozzle (what `track --nozzle adl --plant` of the written file
+    /// gives).
+    pub fitted_rms_mm: f64,
+}
+
+/// Runs the contact stage on the fitted plant `effects` (the plant fixed) and reports it by part.
+///
+/// # Errors
+/// A bad window or a failed simulation.
+pub fn contact_stage(
+    run: &str,
+    gains: super::GainsArg,
+    c: &ContactTerm<'_>,
+    effects: &PlantEffects,
+) -> anyhow::Result<ContactFit> {
+    let (centre, depth_m, _, evaluations) = fit_nozzle(c, effects, NOZZLE_DEPTH_EVALS)?;
+    let task = ButtonConfig::default().centre_m;
+    let (_, cx, cy) = c.curves.target()?;
+    let end = cx
+        .last()
+        .map_or(0.0, |v| v.0)
+        .max(cy.last().map_or(0.0, |v| v.0));
+    let [a, b] = c.window;
+    let mut windows = vec![("whole run", [0.0, end])];
+    if a > 0.0 {
+        windows.push(("before the contact", [0.0, a]));
+    }
+    windows.push(("the contact (fitted)", [a, b.min(end)]));
+    if b < end {
+        windows.push(("after the contact", [b, end]));
+    }
+    let nominal = PlantEffects::default();
+    let rms_mm = |e: &PlantEffects, centre_m: [f64; 2], w: [f64; 2]| -> anyhow::Result<f64> {
+        Ok(contact_track(c, e, centre_m, Some(w))?.1 * 1e3)
+    };
+    let mut parts = Vec::new();
+    for (part, w) in windows {
+        parts.push(ContactPart {
+            part,
+            window_secs: w,
+            nominal_rms_mm: rms_mm(&nominal, task, w)?,
+            nominal_fitted_nozzle_rms_mm: rms_mm(&nominal, centre, w)?,
+            fitted_task_nozzle_rms_mm: rms_mm(effects, task, w)?,
+            fitted_rms_mm: rms_mm(effects, centre, w)?,
+        });
+    }
+    let mm = |m: [f64; 2]| [m[0] * 1e3, m[1] * 1e3];
+    Ok(ContactFit {
+        run: run.to_string(),
+        gains,
+        window_secs: c.window,
+        nozzle_centre_mm: mm(centre),
+        depth_mm: depth_m * 1e3,
+        task_centre_mm: mm(task),
+        push_dir_rad: ButtonConfig::default().push_dir_rad,
+        depth_bounds_mm: NOZZLE_DEPTH_BOUNDS_MM,
+        evaluations,
+        parts,
+    })
+}
+
+/// The command-line name of `g` (`run`, `paper`, `isotropic`).
+fn gains_name(g: super::GainsArg) -> String {
+    clap::ValueEnum::to_possible_value(&g).map_or_else(String::new, |v| v.get_name().to_string())
+}
+
+/// What `fit-plant` prints of the contact stage: the fitted centre and a table by part, with how
+/// many times closer the fitted plant is, against the nominal plant with the task's nozzle and
+/// with the same (fitted) one.
+fn contact_lines(c: &ContactFit) -> String {
+    let mut out = format!(
+        "contact of {} (gains {}), fitted over {}–{} s with the plant fixed: nozzle centre \
+         ({:.1}, {:.1}) mm, {:+.2} mm along its pressing direction from the ADL task's ({:.1}, {:.1})\n\
+         part                  window [s]   nominal  nominal, fitted nozzle  fitted, task's nozzle  fitted  closer by (same nozzle)\n",
+        c.run,
+        gains_name(c.gains),
+        c.window_secs[0],
+        c.window_secs[1],
+        c.nozzle_centre_mm[0],
+        c.nozzle_centre_mm[1],
+        c.depth_mm,
+        c.task_centre_mm[0],
+        c.task_centre_mm[1],
+    );
+    for p in &c.parts {
+        out += &format!(
+            "{:<21} {:>5.0}–{:<5.0} {:>8.2} {:>23.2} {:>22.2} {:>7.2}  {:.2}× ({:.2}×)\n",
+            p.part,
+            p.window_secs[0],
+            p.window_secs[1],
+            p.nominal_rms_mm,
+            p.nominal_fitted_nozzle_rms_mm,
+            p.fitted_task_nozzle_rms_mm,
+            p.fitted_rms_mm,
+            p.nominal_rms_mm / p.fitted_rms_mm,
+            p.nominal_fitted_nozzle_rms_mm / p.fitted_rms_mm,
+        );
+    }
+    out
 }
 
 /// The printed line of one run: its RMS on both plants and how many times closer the fitted
@@ -705,11 +942,35 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             steps: super::track::compare_steps(c, &fitted_samples),
         });
     }
+    let contact = match t.fit_contact.as_str() {
+        "none" => None,
+        path => {
+            let curves = LongCurves::read(Path::new(path))
+                .with_context(|| format!("--fit-contact {path}"))?;
+            let window = match t.fit_contact_window.as_slice() {
+                &[a, b] => [a, b],
+                w => bail!("--fit-contact-window {w:?}: give START,END seconds"),
+            };
+            let term = ContactTerm {
+                curves: &curves,
+                gains: t.fit_contact_gains.gains()?,
+                window,
+            };
+            let c = contact_stage(path, t.fit_contact_gains, &term, &effects)
+                .with_context(|| format!("--fit-contact {path}"))?;
+            effects
+                .calibration
+                .get_or_insert_with(Calibration::default)
+                .nozzle_centre_m =
+                Some([c.nozzle_centre_mm[0] * 1e-3, c.nozzle_centre_mm[1] * 1e-3]);
+            Some(c)
+        }
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let header = format!(
         "# Fitted by `softbci experiment fit-plant` to the iser-2023 closed-loop runs except {} \
-         (held out){}{}; see docs/plant.md.\n",
+         (held out){}{}{}; see docs/plant.md.\n",
         t.holdout,
         closed_loop.as_ref().map_or(String::new(), |(p, _)| {
             let w = t.fit_closed_loop_weight;
@@ -720,6 +981,14 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             };
             format!(" and the closed loop of {p}{weight}")
         }),
+        contact.as_ref().map_or(String::new(), |c| format!(
+            "; the nozzle's place (`[calibration] nozzle_centre_m`) to the contact of {} ({}–{} s, \
+             gains {}, the plant fixed)",
+            c.run,
+            c.window_secs[0],
+            c.window_secs[1],
+            gains_name(c.gains)
+        )),
         t.fit_zero.header_note()
     );
     let toml_text = header + &toml::to_string(&effects)?;
@@ -727,9 +996,10 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     std::fs::write(&plant_path, &toml_text)
         .with_context(|| format!("writing {}", plant_path.display()))?;
     let report = FitPlantReport {
-        schema: "softbci.fit-plant.v4",
+        schema: "softbci.fit-plant.v5",
         fit: fit_report,
         runs: per_run,
+        contact,
     };
     std::fs::write(
         args.out.join("report.json"),
@@ -743,6 +1013,9 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             "closed loop on the fitted plant, per step:\n{}",
             super::track::steps_table(steps)
         );
+    }
+    if let Some(c) = &report.contact {
+        print!("{}", contact_lines(c));
     }
     for (k, v) in &report.fit.parameters {
         println!("{k} = {v:.4}");
@@ -983,6 +1256,104 @@ mod tests {
         let b = bounds_of(&["mismatch.shear_stiffness_scale"]).unwrap();
         let m = effects_of(&b, &[0.5]).mismatch.unwrap();
         assert_eq!(m.shear_stiffness_scale, [0.5, 0.5]);
+    }
+
+    #[test]
+    fn the_contact_stage_finds_where_a_synthetic_run_s_nozzle_was_and_reports_each_part() {
+        // A robot (the nominal plant) pressed a nozzle 4 mm nearer than the ADL task's along the
+        // pressing direction: the attractor goes 36 mm up from 6 s to 14 s and stays there, then
+        // comes back.
+        let truth_m = nozzle_at_depth(-0.004);
+        let head = "curve,t_s,value_mm\n\
+                    attractor_x,0,5\nattractor_x,22,5\n\
+                    attractor_y,0,140\nattractor_y,6,140\nattractor_y,14,176\n\
+                    attractor_y,18,176\nattractor_y,20,140\nattractor_y,22,140\n";
+        let unmeasured = LongCurves::parse(
+            &(head.to_string()
+                + "endeffector_x,0,5\nendeffector_x,22,5\nendeffector_y,0,140\nendeffector_y,22,140\n"),
+        )
+        .unwrap();
+        let gains = super::super::GainsArg::Run.gains().unwrap();
+        let probe = ContactTerm {
+            curves: &unmeasured,
+            gains,
+            window: [6.0, 18.0],
+        };
+        let nominal = PlantEffects::default();
+        let (samples, _) = contact_track(&probe, &nominal, truth_m, None).unwrap();
+        let mut text = head.to_string();
+        for (axis, of) in [("x", 0), ("y", 1)] {
+            for s in samples.iter().step_by(5) {
+                let v = [s.ee.x_m, s.ee.y_m][of] * 1e3;
+                text += &format!("endeffector_{axis},{},{v}\n", s.t_secs);
+            }
+        }
+        let curves = LongCurves::parse(&text).unwrap();
+        let term = ContactTerm {
+            curves: &curves,
+            ..probe
+        };
+        let c = contact_stage("synthetic", super::super::GainsArg::Run, &term, &nominal).unwrap();
+        // The depth is found to 0.1 mm (the bracket resolves it to about 0.05 mm), and the centre
+        // is on the pressing line through the task's.
+        assert!((c.depth_mm + 4.0).abs() < 0.1, "{c:?}");
+        let along = nozzle_at_depth(c.depth_mm * 1e-3);
+        for i in 0..2 {
+            assert!(
+                (c.nozzle_centre_mm[i] - along[i] * 1e3).abs() < 1e-9,
+                "{c:?}"
+            );
+            assert!(
+                (c.nozzle_centre_mm[i] - truth_m[i] * 1e3).abs() < 0.1,
+                "{c:?}"
+            );
+        }
+        assert_eq!(c.task_centre_mm, [5.0, 150.0]);
+        assert_eq!(c.window_secs, [6.0, 18.0]);
+        assert_eq!(c.evaluations, 1 + NOZZLE_DEPTH_EVALS, "{c:?}");
+        let parts: Vec<_> = c.parts.iter().map(|p| (p.part, p.window_secs)).collect();
+        assert_eq!(
+            parts,
+            [
+                ("whole run", [0.0, 22.0]),
+                ("before the contact", [0.0, 6.0]),
+                ("the contact (fitted)", [6.0, 18.0]),
+                ("after the contact", [18.0, 22.0]),
+            ]
+        );
+        let contact = &c.parts[2];
+        // The same plant with the fitted nozzle is within 0.2 mm of the run over the contact, the
+        // task's nozzle at least 2 mm off; nominal and fitted plant are one here.
+        assert!(contact.fitted_rms_mm < 0.2, "{contact:?}");
+        assert!(contact.fitted_task_nozzle_rms_mm > 2.0, "{contact:?}");
+        assert_eq!(contact.nominal_rms_mm, contact.fitted_task_nozzle_rms_mm);
+        assert_eq!(contact.nominal_fitted_nozzle_rms_mm, contact.fitted_rms_mm);
+        // Before the contact the nozzle is not touched: both nozzles give the same trace.
+        let before = &c.parts[1];
+        assert!(
+            (before.fitted_rms_mm - before.fitted_task_nozzle_rms_mm).abs() < 1e-9,
+            "{before:?}"
+        );
+        let lines = contact_lines(&c);
+        assert!(
+            lines.starts_with("contact of synthetic (gains run), fitted over 6–18 s with the plant fixed: nozzle centre ("),
+            "{lines}"
+        );
+        assert!(
+            lines.contains(&format!(
+                "{:+.2} mm along its pressing direction from the ADL task's (5.0, 150.0)\n",
+                c.depth_mm
+            )),
+            "{lines}"
+        );
+        assert_eq!(lines.lines().count(), 2 + 4, "{lines}");
+        assert!(lines.contains("the contact (fitted)"), "{lines}");
+        // A window that is not START < END is refused, naming the option.
+        for w in [[18.0, 6.0], [f64::NAN, 6.0], [-1.0, 6.0]] {
+            let bad = ContactTerm { window: w, ..term };
+            let e = fit_nozzle(&bad, &nominal, 3).unwrap_err();
+            assert!(e.to_string().contains("--fit-contact-window"), "{e}");
+        }
     }
 
     #[test]

@@ -162,7 +162,9 @@ pub enum NozzleArg {
     /// Nothing to touch.
     None,
     /// The push button of `softbci experiment adl` (cap at (5, 150) mm pressed along 1.31 rad,
-    /// 300 N/m over 3 mm of travel, a hard stop, friction 0.5; `--nozzle-centre-mm` moves it).
+    /// 300 N/m over 3 mm of travel, a hard stop, friction 0.5), its cap where the plant file's
+    /// `[calibration] nozzle_centre_m` says the run's nozzle was if it says so
+    /// (`--plant fitted` does), or at `--nozzle-centre-mm`.
     Adl,
 }
 
@@ -224,7 +226,8 @@ pub struct TrackArgs {
     /// 74 s to 104 s).
     #[arg(long, value_enum, default_value = "none")]
     pub nozzle: NozzleArg,
-    /// track --attractor --nozzle adl: the centre of the nozzle's cap at rest, mm.
+    /// track --attractor --nozzle adl: the centre of the nozzle's cap at rest, mm (default: the
+    /// plant file's `[calibration] nozzle_centre_m`, else (5, 150)).
     #[arg(long, value_name = "X,Y", value_delimiter = ',')]
     pub nozzle_centre_mm: Option<Vec<f64>>,
     /// track: take the RMS over `START,END` seconds of the file's time only (e.g. `0,74` for
@@ -262,6 +265,22 @@ pub struct TrackArgs {
         default_value = "../shared/data/robot/privileged_20231030_181558.csv"
     )]
     pub fit_closed_loop: String,
+    /// fit-plant: a BMI-study run that pressed a nozzle (long format, with the attachment),
+    /// followed from its first measured point with `--nozzle adl`: after the plant's fit, with
+    /// the plant fixed, its contact fixes where the nozzle was (`[calibration]
+    /// nozzle_centre_m`, which `track --nozzle adl` uses); `none` leaves the nozzle out.
+    #[arg(
+        long,
+        value_name = "FILE|none",
+        default_value = "../shared/data/robot/adl_20231031_203004.csv"
+    )]
+    pub fit_contact: String,
+    /// fit-plant: the part of the `--fit-contact` run fitted, s (the ADL run's contact).
+    #[arg(long, value_name = "START,END", value_delimiter = ',', default_values_t = [74.0, 104.0])]
+    pub fit_contact_window: Vec<f64>,
+    /// fit-plant: the gains the `--fit-contact` run is followed with.
+    #[arg(long, value_enum, default_value = "run")]
+    pub fit_contact_gains: GainsArg,
     /// fit-plant: how many runs the closed loop counts as in the objective's mean (1: as one
     /// replay; more weighs the closed-loop behaviour against the open-loop replays).
     #[arg(long, value_name = "W", default_value_t = 1.0)]
@@ -450,30 +469,37 @@ pub struct TrackRun {
 /// # Errors
 /// Bad options or input files, or a failed simulation.
 pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
-    let mut run = simulate_on(args, &args.track.plant)?;
+    // The nozzle is the run's rig, so a `--compare` plant presses the same one.
+    let nozzle = nozzle_of(&args.track, &load_plant(&args.track.plant)?)?;
+    let mut run = simulate_on(args, &args.track.plant, nozzle)?;
     if let Some(other) = &args.track.compare {
-        let compared = simulate_on(args, other).with_context(|| format!("--compare {other}"))?;
+        let compared =
+            simulate_on(args, other, nozzle).with_context(|| format!("--compare {other}"))?;
         run.report.comparison = Some(TrackComparison::of(&run.report, &compared.report));
         run.compared = Some(Box::new(compared));
     }
     Ok(run)
 }
 
-/// Runs `track` on the plant `plant_arg` (as `--plant` names one).
-fn simulate_on(args: &ExperimentArgs, plant_arg: &str) -> anyhow::Result<TrackRun> {
-    let t = &args.track;
-    let window = match t.rms_window.as_deref() {
-        None => None,
-        Some(&[a, b]) if a.is_finite() && b.is_finite() && a < b => Some([a, b]),
-        Some(w) => bail!("--rms-window {w:?}: give START,END seconds with START < END"),
-    };
+/// The nozzle of `--nozzle` (None without one): the ADL task's push button, its cap centred at
+/// `--nozzle-centre-mm` if given, else where `plant`'s `[calibration]` says the run's nozzle
+/// was (`nozzle_centre_m`, fitted by `fit-plant`), else at the task's (5, 150) mm.
+///
+/// # Errors
+/// A centre without `--nozzle adl`, a malformed or unusable centre, or a nozzle on an
+/// `--actuation` replay.
+pub fn nozzle_of(t: &TrackArgs, plant: &PlantEffects) -> anyhow::Result<Option<ButtonConfig>> {
     let nozzle = match (t.nozzle, t.nozzle_centre_mm.as_deref()) {
         (NozzleArg::None, None) => None,
         (NozzleArg::None, Some(_)) => bail!("--nozzle-centre-mm needs --nozzle adl"),
         (NozzleArg::Adl, c) => {
             let mut b = ButtonConfig::default();
             match c {
-                None => {}
+                None => {
+                    if let Some(c) = plant.calibration.and_then(|c| c.nozzle_centre_m) {
+                        b.centre_m = c;
+                    }
+                }
                 Some(&[x, y]) if x.is_finite() && y.is_finite() => {
                     b.centre_m = [x * 1e-3, y * 1e-3];
                 }
@@ -486,6 +512,21 @@ fn simulate_on(args: &ExperimentArgs, plant_arg: &str) -> anyhow::Result<TrackRu
     if nozzle.is_some() && t.actuation.is_some() {
         bail!("--nozzle is for --attractor runs (an --actuation replay has no contact)");
     }
+    Ok(nozzle)
+}
+
+/// Runs `track` on the plant `plant_arg` (as `--plant` names one) with the nozzle `nozzle`.
+fn simulate_on(
+    args: &ExperimentArgs,
+    plant_arg: &str,
+    nozzle: Option<ButtonConfig>,
+) -> anyhow::Result<TrackRun> {
+    let t = &args.track;
+    let window = match t.rms_window.as_deref() {
+        None => None,
+        Some(&[a, b]) if a.is_finite() && b.is_finite() && a < b => Some([a, b]),
+        Some(w) => bail!("--rms-window {w:?}: give START,END seconds with START < END"),
+    };
     let plant_effects = load_plant(plant_arg)?;
     let end_effector = t.end_effector;
     if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
@@ -737,6 +778,14 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             r.plant
         ),
     }
+    if let Some(n) = &r.nozzle {
+        println!(
+            "nozzle: cap centred at ({:.1}, {:.1}) mm, pressed along {:.2} rad",
+            n.centre_m[0] * 1e3,
+            n.centre_m[1] * 1e3,
+            n.push_dir_rad
+        );
+    }
     if let Some(steps) = &r.steps {
         print!("{}", steps_table(steps));
     }
@@ -884,6 +933,60 @@ mod tests {
         // The speed limit's name before it said `_per_s` still reads, to the same value.
         let old = parse_plant("[servo]\nmax_speed_rad_s = 5.7\n").unwrap();
         assert_eq!(old.servo.unwrap().max_speed_rad_per_s, Some(5.7));
+        // Where a run's nozzle was: read, written back, refused out of reach naming the key.
+        let placed = parse_plant("[calibration]\nnozzle_centre_m = [0.004, 0.146]\n").unwrap();
+        assert_eq!(
+            placed.calibration.unwrap().nozzle_centre_m,
+            Some([0.004, 0.146])
+        );
+        assert!(placed.is_nominal());
+        assert_eq!(
+            parse_plant(&toml::to_string(&placed).unwrap()).unwrap(),
+            placed
+        );
+        let e = format!(
+            "{:#}",
+            parse_plant("[calibration]\nnozzle_centre_m = [0.004, 0.9]\n").unwrap_err()
+        );
+        assert!(e.contains("calibration.nozzle_centre_m"), "{e}");
+    }
+
+    #[test]
+    fn the_nozzle_is_where_given_else_where_the_plant_file_places_it_else_at_the_task_centre() {
+        let file = robot_data().join("adl_20231031_203004.csv");
+        let base = format!("x track --attractor {} --start measured", file.display());
+        let placed = parse_plant("[calibration]\nnozzle_centre_m = [0.004, 0.146]\n").unwrap();
+        let centre = |extra: &str, plant: &PlantEffects| {
+            nozzle_of(&args(&format!("{base} {extra}")).track, plant)
+                .unwrap()
+                .map(|b| b.centre_m)
+        };
+        let nominal = PlantEffects::default();
+        assert_eq!(centre("", &placed), None);
+        assert_eq!(centre("--nozzle adl", &nominal), Some([0.005, 0.150]));
+        assert_eq!(centre("--nozzle adl", &placed), Some([0.004, 0.146]));
+        let given = centre("--nozzle adl --nozzle-centre-mm 6,147", &placed).unwrap();
+        assert!((given[0] - 0.006).abs() < 1e-15 && (given[1] - 0.147).abs() < 1e-15);
+        // The rest of the button is the task's.
+        let b = nozzle_of(&args(&format!("{base} --nozzle adl")).track, &placed)
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            b,
+            ButtonConfig {
+                centre_m: [0.004, 0.146],
+                ..ButtonConfig::default()
+            }
+        );
+        // The fitted plant file places it, and a `--compare` plant presses the same nozzle.
+        let fitted = load_plant("fitted").unwrap();
+        let at = fitted.calibration.unwrap().nozzle_centre_m.unwrap();
+        let run = simulate(&args(&format!(
+            "{base} --gains run --nozzle adl --plant fitted --compare nominal"
+        )))
+        .unwrap();
+        assert_eq!(run.report.nozzle.unwrap().centre_m, at);
+        assert_eq!(run.compared.unwrap().report.nozzle.unwrap().centre_m, at);
     }
 
     #[test]
