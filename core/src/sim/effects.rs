@@ -256,6 +256,16 @@ impl PlantEffects {
         }
     }
 
+    /// Where the untwisted plant (the robot `nominal` with these effects' parameters) rests:
+    /// its end effector's position at the static equilibrium of φ = 0, m.
+    ///
+    /// # Errors
+    /// The plant's errors.
+    pub fn rest_position_m(&self, nominal: &HsaParams) -> Result<Vec2, SimError> {
+        let plant = Plant::new(self.plant_params(nominal), PlantConfig::FAST)?;
+        Ok(plant.steady_state(&Vec2::zeros())?.pose.position())
+    }
+
     /// These effects with the rest shear and axial strain offsets (both rods alike) moved so
     /// that the untwisted robot rests with its end effector at `rest_m`: the session's zero, as
     /// taken from the first motion-capture frame before any command acts. Newton on the static
@@ -274,8 +284,7 @@ impl PlantEffects {
         let l = nominal.l_m;
         let mut miss = f64::INFINITY;
         for _ in 0..8 {
-            let plant = Plant::new(out.plant_params(nominal), PlantConfig::FAST)?;
-            let r = rest_m - plant.steady_state(&Vec2::zeros())?.pose.position();
+            let r = rest_m - out.rest_position_m(nominal)?;
             miss = r.norm();
             if miss < 1e-8 {
                 break;

@@ -50,6 +50,10 @@ pub use steps::{
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EndEffectorArg {
+    /// What the file's format says: `none` for an `--actuation` replay (the iser-2023 tidy
+    /// format, whose pose is the platform's top surface), `attachment` for an `--attractor` run
+    /// (the BMI study's long format).
+    Auto,
     /// The 3D-printed attachment (18 g, 25 mm): the BMI runs of `data/robot/`.
     Attachment,
     /// No attachment: the end effector is the platform's top surface (`iser-2023/`).
@@ -57,13 +61,31 @@ pub enum EndEffectorArg {
 }
 
 impl EndEffectorArg {
+    /// This choice for a run in `--actuation` mode (`actuation`) or `--attractor` mode: `auto`
+    /// resolved, the others as given.
+    #[must_use]
+    pub fn resolve(self, actuation: bool) -> Self {
+        match self {
+            Self::Auto if actuation => Self::None,
+            Self::Auto => Self::Attachment,
+            e => e,
+        }
+    }
+
+    /// The robot's parameters (`auto` unresolved: the attachment's).
     fn params(self) -> HsaParams {
         match self {
-            Self::Attachment => HsaParams::fpu_with_end_effector(),
+            Self::Auto | Self::Attachment => HsaParams::fpu_with_end_effector(),
             Self::None => HsaParams::fpu_without_end_effector(),
         }
     }
 }
+
+/// The farthest a zero (`--rest-pose measured`, or `auto` on a plant that asks for it) may move
+/// the untwisted robot's rest, m: the rest length differs by about ±1 % from run to run (under
+/// 1 mm at the end effector), so a first pose farther off is not a rest-length difference but
+/// the wrong robot, most often the wrong `--end-effector` (the attachment is 25 mm long).
+pub const ZERO_MAX_M: f64 = 0.005;
 
 /// `params` with `kg` more at the end effector's frame origin (the attachment's tip, or the
 /// platform's top without it): one payload of the summed mass at the mass-weighted centre.
@@ -111,8 +133,9 @@ impl RestPoseArg {
     /// [`PlantEffects::for_open_loop_replay`]'s (its own dead time, if the calibration gives one).
     ///
     /// # Errors
-    /// `measured` without a first measured pose, or a zero the plant cannot reach (naming the
-    /// pose and how to skip it).
+    /// `measured` without a first measured pose, a first pose more than [`ZERO_MAX_M`] from
+    /// where the untwisted plant rests (naming `--end-effector`), or a zero the plant cannot
+    /// reach (naming the pose and how to skip it).
     pub fn apply(
         self,
         effects: &PlantEffects,
@@ -137,20 +160,33 @@ impl RestPoseArg {
         let Some(p) = zero else {
             return Ok((*effects, Self::Plant));
         };
+        let what = format!(
+            "zeroing the plant at the file's first measured pose ({:.2}, {:.2}) mm \
+             (--rest-pose {}; `plant` keeps the plant's own)",
+            p[0] * 1e3,
+            p[1] * 1e3,
+            match self {
+                Self::Auto => "auto, as the plant file's [calibration] asks",
+                Self::Plant | Self::Measured => "measured",
+            }
+        );
+        let own = effects.rest_position_m(params).context(what.clone())?;
+        let off = (Vec2::from(p) - own).norm();
+        if off > ZERO_MAX_M {
+            bail!(
+                "{what}: that pose is {:.1} mm from where the untwisted plant rests ({:.1}, {:.1}) \
+                 mm, more than the {:.0} mm a zero may move it (the rest length differs by about \
+                 1 % from run to run): is the end effector right? (`--end-effector none` for a \
+                 run without the 25 mm attachment, as the iser-2023 runs)",
+                off * 1e3,
+                own.x * 1e3,
+                own.y * 1e3,
+                ZERO_MAX_M * 1e3
+            );
+        }
         let (zeroed, _) = effects
             .zeroed_at_rest(params, Vec2::from(p))
-            .with_context(|| {
-                format!(
-                    "zeroing the plant at the file's first measured pose ({:.2}, {:.2}) mm \
-                     (--rest-pose {}; `plant` keeps the plant's own)",
-                    p[0] * 1e3,
-                    p[1] * 1e3,
-                    match self {
-                        Self::Auto => "auto, as the plant file's [calibration] asks",
-                        Self::Plant | Self::Measured => "measured",
-                    }
-                )
-            })?;
+            .context(what)?;
         Ok((zeroed, Self::Measured))
     }
 }
@@ -212,8 +248,9 @@ pub struct TrackArgs {
     /// `fig_track`; e.g. `--plant fitted --compare nominal` on a run the fit did not see.
     #[arg(long, value_name = "nominal|fitted|FILE")]
     pub compare: Option<String>,
-    /// track: end effector of the robot.
-    #[arg(long, value_enum, default_value = "attachment")]
+    /// track: end effector of the robot (`auto`: none for an `--actuation` replay, the
+    /// attachment for an `--attractor` run).
+    #[arg(long, value_enum, default_value = "auto")]
     pub end_effector: EndEffectorArg,
     /// track: a payload at the end effector, kg (added to the attachment's 18 g; the plant and
     /// the controller's model both carry it).
@@ -376,7 +413,7 @@ pub struct TrackReport {
     pub plant: String,
     /// The effects in force.
     pub effects: PlantEffects,
-    /// End effector.
+    /// End effector (`auto` resolved).
     pub end_effector: EndEffectorArg,
     /// Payload at the end effector beyond the attachment, kg.
     pub payload_kg: f64,
@@ -528,7 +565,7 @@ fn simulate_on(
         Some(w) => bail!("--rms-window {w:?}: give START,END seconds with START < END"),
     };
     let plant_effects = load_plant(plant_arg)?;
-    let end_effector = t.end_effector;
+    let end_effector = t.end_effector.resolve(t.actuation.is_some());
     if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
         bail!("--payload-kg {}: must be in [0, 1] kg", t.payload_kg);
     }
@@ -1223,6 +1260,66 @@ mod tests {
                 .display()
         ));
         assert!(e.contains("--start measured"), "{e}");
+    }
+
+    #[test]
+    fn the_end_effector_follows_the_file_s_format_and_a_zero_too_far_off_names_the_end_effector() {
+        let iser = robot_data().join("iser-2023/20230925_113825_tidy.csv");
+        let replay = |extra: &str| args(&format!("x track --actuation {} {extra}", iser.display()));
+        // An iser-2023 replay is the platform's top unless told otherwise: the same run, to the
+        // bit, as with `--end-effector none`.
+        let auto = simulate(&replay("--plant fitted")).unwrap();
+        let none = simulate(&replay("--plant fitted --end-effector none")).unwrap();
+        assert_eq!(auto.report.end_effector, EndEffectorArg::None);
+        assert_eq!(auto.samples, none.samples);
+        assert_eq!(auto.report.rms, none.report.rms);
+        // With the attachment the first pose is 25 mm from the plant's rest: the zero is refused,
+        // naming the option, and nothing is simulated.
+        let e = format!(
+            "{:#}",
+            simulate(&replay("--plant fitted --end-effector attachment")).unwrap_err()
+        );
+        assert!(e.contains("--end-effector none"), "{e}");
+        assert!(e.contains("from where the untwisted plant rests"), "{e}");
+        let off: f64 = e
+            .split("that pose is ")
+            .nth(1)
+            .and_then(|r| r.split(' ').next())
+            .and_then(|v| v.parse().ok())
+            .unwrap();
+        assert!((off - 25.0).abs() < 3.0, "{e}");
+        // Without a zero it runs (the experimenter said which robot), far from the run.
+        let unzeroed = simulate(&replay(
+            "--plant fitted --end-effector attachment --rest-pose plant",
+        ))
+        .unwrap();
+        assert_eq!(unzeroed.report.end_effector, EndEffectorArg::Attachment);
+        assert!(unzeroed.report.rms.unwrap().distance_mm > 15.0);
+        // The run's own zero moves the rest by about 1 mm, well inside the bound.
+        let own = load_plant("fitted")
+            .unwrap()
+            .for_open_loop_replay()
+            .rest_position_m(&HsaParams::fpu_without_end_effector())
+            .unwrap();
+        let first = TidyRun::read(&iser).unwrap().rest_pose_m().unwrap();
+        let moved = (Vec2::from(first) - own).norm();
+        assert!(moved < ZERO_MAX_M / 2.0, "{moved} m");
+        // A BMI-study run in the long format has the attachment.
+        let privileged = robot_data().join("privileged_20231030_181558.csv");
+        let a = args(&format!(
+            "x track --attractor {} --gains isotropic",
+            privileged.display()
+        ));
+        assert_eq!(a.track.end_effector, EndEffectorArg::Auto);
+        assert_eq!(
+            a.track.end_effector.resolve(a.track.actuation.is_some()),
+            EndEffectorArg::Attachment
+        );
+        assert_eq!(EndEffectorArg::None.resolve(false), EndEffectorArg::None);
+        assert_eq!(
+            EndEffectorArg::Attachment.resolve(true),
+            EndEffectorArg::Attachment
+        );
     }
 
     #[test]
