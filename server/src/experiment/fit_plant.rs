@@ -265,20 +265,38 @@ pub fn closed_loop_track(
     curves: &LongCurves,
     effects: &PlantEffects,
 ) -> anyhow::Result<(Vec<TrackSample>, f64)> {
+    let (samples, rms) = follow_bmi_run(
+        curves,
+        effects,
+        ImpedanceGains::paper_bci(),
+        &super::track::FollowOptions::PLAIN,
+    )?;
+    let Some(rms) = rms else {
+        bail!("the run has no measured end effector");
+    };
+    Ok((samples, rms))
+}
+
+/// The plant `effects`, with the end-effector attachment, following the BMI-study run `curves`
+/// under `gains` at `track`'s control rate with `options`: the trace and the RMS distance (m)
+/// to the measured end effector (None without one).
+fn follow_bmi_run(
+    curves: &LongCurves,
+    effects: &PlantEffects,
+    gains: ImpedanceGains,
+    options: &super::track::FollowOptions,
+) -> anyhow::Result<(Vec<TrackSample>, Option<f64>)> {
     let params = HsaParams::fpu_with_end_effector();
     let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
     let (samples, rms) = super::track::follow_attractor(
         curves,
         &mut plant,
         params,
-        ImpedanceGains::paper_bci(),
-        50.0,
-        &super::track::FollowOptions::PLAIN,
+        gains,
+        super::track::CONTROL_RATE_HZ,
+        options,
     )?;
-    let Some(rms) = rms else {
-        bail!("the run has no measured end effector");
-    };
-    Ok((samples, rms.distance_mm * 1e-3))
+    Ok((samples, rms.map(|r| r.distance_mm * 1e-3)))
 }
 
 /// RMS distance (m) of [`closed_loop_track`].
@@ -329,14 +347,10 @@ pub fn contact_track(
     centre_m: [f64; 2],
     window: Option<[f64; 2]>,
 ) -> anyhow::Result<(Vec<TrackSample>, f64)> {
-    let params = HsaParams::fpu_with_end_effector();
-    let mut plant = EffectPlant::new(&params, PlantConfig::FAST, effects)?;
-    let (samples, rms) = super::track::follow_attractor(
+    let (samples, rms) = follow_bmi_run(
         c.curves,
-        &mut plant,
-        params,
+        effects,
         c.gains,
-        50.0,
         &super::track::FollowOptions {
             start: super::track::StartArg::Measured,
             window,
@@ -349,7 +363,7 @@ pub fn contact_track(
     let Some(rms) = rms else {
         bail!("the contact run has no measured end effector in its window");
     };
-    Ok((samples, rms.distance_mm * 1e-3))
+    Ok((samples, rms))
 }
 
 /// The nozzle depth (m, [`nozzle_at_depth`]) that brings `effects` closest to the contact run
@@ -748,11 +762,6 @@ pub fn contact_stage(
     })
 }
 
-/// The command-line name of `g` (`run`, `paper`, `isotropic`).
-fn gains_name(g: super::GainsArg) -> String {
-    clap::ValueEnum::to_possible_value(&g).map_or_else(String::new, |v| v.get_name().to_string())
-}
-
 /// What `fit-plant` prints of the contact stage: the fitted centre and a table by part, with how
 /// many times closer the fitted plant is, against the nominal plant with the task's nozzle and
 /// with the same (fitted) one.
@@ -762,7 +771,7 @@ fn contact_lines(c: &ContactFit) -> String {
          ({:.1}, {:.1}) mm, {:+.2} mm along its pressing direction from the ADL task's ({:.1}, {:.1})\n\
          part                  window [s]   nominal  nominal, fitted nozzle  fitted, task's nozzle  fitted  closer by (same nozzle)\n",
         c.run,
-        gains_name(c.gains),
+        crate::wire::name_of(&c.gains),
         c.window_secs[0],
         c.window_secs[1],
         c.nozzle_centre_mm[0],
@@ -987,7 +996,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             c.run,
             c.window_secs[0],
             c.window_secs[1],
-            gains_name(c.gains)
+            crate::wire::name_of(&c.gains)
         )),
         t.fit_zero.header_note()
     );

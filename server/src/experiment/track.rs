@@ -87,6 +87,10 @@ impl EndEffectorArg {
 /// the wrong robot, most often the wrong `--end-effector` (the attachment is 25 mm long).
 pub const ZERO_MAX_M: f64 = 0.005;
 
+/// The rate `track` runs the impedance controller at in attractor mode, Hz: the original node's
+/// requested `control_frequency` (it achieved about 41 Hz, which changes no figure; docs/plant.md).
+pub const CONTROL_RATE_HZ: f64 = 50.0;
+
 /// `params` with `kg` more at the end effector's frame origin (the attachment's tip, or the
 /// platform's top without it): one payload of the summed mass at the mass-weighted centre.
 pub fn with_payload(mut params: HsaParams, kg: f64) -> HsaParams {
@@ -507,11 +511,13 @@ pub struct TrackRun {
 /// Bad options or input files, or a failed simulation.
 pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     // The nozzle is the run's rig, so a `--compare` plant presses the same one.
-    let nozzle = nozzle_of(&args.track, &load_plant(&args.track.plant)?)?;
-    let mut run = simulate_on(args, &args.track.plant, nozzle)?;
+    let plant = load_plant(&args.track.plant)?;
+    let nozzle = nozzle_of(&args.track, &plant)?;
+    let mut run = simulate_on(args, &args.track.plant, &plant, nozzle)?;
     if let Some(other) = &args.track.compare {
-        let compared =
-            simulate_on(args, other, nozzle).with_context(|| format!("--compare {other}"))?;
+        let compared = load_plant(other)
+            .and_then(|plant| simulate_on(args, other, &plant, nozzle))
+            .with_context(|| format!("--compare {other}"))?;
         run.report.comparison = Some(TrackComparison::of(&run.report, &compared.report));
         run.compared = Some(Box::new(compared));
     }
@@ -552,10 +558,12 @@ pub fn nozzle_of(t: &TrackArgs, plant: &PlantEffects) -> anyhow::Result<Option<B
     Ok(nozzle)
 }
 
-/// Runs `track` on the plant `plant_arg` (as `--plant` names one) with the nozzle `nozzle`.
+/// Runs `track` on `plant_effects`, the plant `plant_arg` names (as `--plant` does), with the
+/// nozzle `nozzle`.
 fn simulate_on(
     args: &ExperimentArgs,
     plant_arg: &str,
+    plant_effects: &PlantEffects,
     nozzle: Option<ButtonConfig>,
 ) -> anyhow::Result<TrackRun> {
     let t = &args.track;
@@ -564,7 +572,6 @@ fn simulate_on(
         Some(&[a, b]) if a.is_finite() && b.is_finite() && a < b => Some([a, b]),
         Some(w) => bail!("--rms-window {w:?}: give START,END seconds with START < END"),
     };
-    let plant_effects = load_plant(plant_arg)?;
     let end_effector = t.end_effector.resolve(t.actuation.is_some());
     if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
         bail!("--payload-kg {}: must be in [0, 1] kg", t.payload_kg);
@@ -579,10 +586,10 @@ fn simulate_on(
             }
             let (effects, rest_pose) =
                 t.rest_pose
-                    .apply(&plant_effects, &params, false, curves.first_end_effector())?;
+                    .apply(plant_effects, &params, false, curves.first_end_effector())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (stem, _, _) = curves.target()?;
-            let rate = 50.0;
+            let rate = CONTROL_RATE_HZ;
             let (samples, rms) = follow_attractor(
                 &curves,
                 &mut plant,
@@ -646,7 +653,7 @@ fn simulate_on(
             let run = TidyRun::read(path)?;
             let (effects, rest_pose) =
                 t.rest_pose
-                    .apply(&plant_effects, &params, true, run.rest_pose_m())?;
+                    .apply(plant_effects, &params, true, run.rest_pose_m())?;
             let mut plant = EffectPlant::new(&params, PlantConfig::FAST, &effects)?;
             let (samples, rms) = replay_tidy(&run, &mut plant, window)?;
             let t0 = run.t_secs[0];
