@@ -1061,6 +1061,7 @@ mod tests {
             t_secs,
             phi_rad,
             ee_m: Vec::new(),
+            rows_without_command: [0, 0],
         };
         let params = HsaParams::fpu_without_end_effector();
         let mut plant = EffectPlant::new(&params, PlantConfig::FAST, truth).unwrap();

@@ -182,14 +182,35 @@ pub struct TidyRun {
     pub phi_rad: Vec<[f64; 2]>,
     /// Measured platform pose (x, y), m, where both were measured.
     pub ee_m: Vec<Option<[f64; 2]>>,
+    /// Rows left out before the first and after the last row with a twist command (a plot whose
+    /// pose curve starts earlier or ends later than its command curve leaves those cells empty).
+    pub rows_without_command: [usize; 2],
+}
+
+/// One data row of a tidy file as read, before the commanded span is cut out.
+struct TidyRow {
+    /// Line number in the file (1-based).
+    line: usize,
+    /// `t_s`.
+    t: f64,
+    /// Both twist commands, if both cells are given.
+    phi_rad: Option<[f64; 2]>,
+    /// The first empty twist column's name (when `phi_rad` is None).
+    empty: &'static str,
+    /// The pose, if both coordinates are given.
+    ee: Option<[f64; 2]>,
 }
 
 impl TidyRun {
     /// Parses the text of a tidy file.
     ///
+    /// Rows before the first and after the last row with both twist commands are left out (and
+    /// counted in [`Self::rows_without_command`]): the replay covers the span that was commanded.
+    ///
     /// # Errors
-    /// A missing column, a row with the wrong number of fields, an empty or non-finite twist
-    /// command or time, a non-finite pose, or a time that does not increase — naming the line.
+    /// A missing column, a row with the wrong number of fields, a non-finite twist command or
+    /// time, an empty twist command between two commanded rows, a non-finite pose, or a time that
+    /// does not increase — naming the line; a file without any twist command.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         let mut lines = text.lines().enumerate();
         let Some((_, header)) = lines.next() else {
@@ -204,6 +225,7 @@ impl TidyRun {
         let (it, ip1, ip2) = (col("t_s")?, col("phi_goal_1_rad")?, col("phi_goal_2_rad")?);
         let (ix, iy) = (col("ee_x_mm").ok(), col("ee_y_mm").ok());
         let mut run = Self::default();
+        let mut rows: Vec<TidyRow> = Vec::new();
         for (i, row) in lines {
             let line = i + 1;
             if row.trim().is_empty() {
@@ -218,20 +240,22 @@ impl TidyRun {
                 );
             }
             let t = number(f[it], line, "t_s")?;
-            if let Some(&t_prev) = run.t_secs.last()
+            if let Some(&TidyRow { t: t_prev, .. }) = rows.last()
                 && t <= t_prev
             {
                 bail!("line {line}: t_s {t} does not increase (previous {t_prev})");
             }
-            let phi = |k: usize, name: &str| {
-                if f[k].trim().is_empty() {
-                    bail!(
-                        "line {line}: `{name}` is empty (a run without twist commands cannot be replayed)"
-                    );
-                }
-                number(f[k], line, name)
+            let phi = |k: usize, name: &str| match f[k].trim() {
+                "" => Ok(None),
+                v => number(v, line, name).map(Some),
             };
-            let phi_rad = [phi(ip1, "phi_goal_1_rad")?, phi(ip2, "phi_goal_2_rad")?];
+            let (p1, p2) = (phi(ip1, "phi_goal_1_rad")?, phi(ip2, "phi_goal_2_rad")?);
+            let phi_rad = p1.zip(p2).map(|(a, b)| [a, b]);
+            let empty = if p1.is_none() {
+                "phi_goal_1_rad"
+            } else {
+                "phi_goal_2_rad"
+            };
             let opt = |k: Option<usize>, name: &str| -> anyhow::Result<Option<f64>> {
                 match k {
                     Some(k) if !f[k].trim().is_empty() => {
@@ -244,12 +268,41 @@ impl TidyRun {
                 (Some(x), Some(y)) => Some([x, y]),
                 _ => None,
             };
-            run.t_secs.push(t);
+            rows.push(TidyRow {
+                line,
+                t,
+                phi_rad,
+                empty,
+                ee,
+            });
+        }
+        let (Some(first), Some(last)) = (
+            rows.iter().position(|r| r.phi_rad.is_some()),
+            rows.iter().rposition(|r| r.phi_rad.is_some()),
+        ) else {
+            bail!(
+                "no row has both twist commands (`phi_goal_1_rad`, `phi_goal_2_rad`): a run \
+                 without twist commands cannot be replayed"
+            );
+        };
+        run.rows_without_command = [first, rows.len() - 1 - last];
+        for r in &rows[first..=last] {
+            let Some(phi_rad) = r.phi_rad else {
+                bail!(
+                    "line {}: `{}` is empty between commanded rows (lines {} to {}): the command \
+                     there is unknown",
+                    r.line,
+                    r.empty,
+                    rows[first].line,
+                    rows[last].line
+                );
+            };
+            run.t_secs.push(r.t);
             run.phi_rad.push(phi_rad);
-            run.ee_m.push(ee);
+            run.ee_m.push(r.ee);
         }
         if run.t_secs.len() < 2 {
-            bail!("fewer than two rows");
+            bail!("fewer than two rows with twist commands");
         }
         Ok(run)
     }
@@ -269,7 +322,7 @@ impl TidyRun {
             .find_map(|(_, p)| *p)
     }
 
-    /// True if the tidy text's first data row has a twist command: a closed-loop run that can be
+    /// True if a data row of the tidy text has a twist command: a closed-loop run that can be
     /// replayed (the system-identification runs have none).
     pub fn has_twist_commands(text: &str) -> bool {
         let mut lines = text.lines();
@@ -279,10 +332,7 @@ impl TidyRun {
         let Some(k) = header.split(',').position(|c| c.trim() == "phi_goal_1_rad") else {
             return false;
         };
-        lines
-            .find(|l| !l.trim().is_empty())
-            .and_then(|l| l.split(',').nth(k).map(|v| !v.trim().is_empty()))
-            .unwrap_or(false)
+        lines.any(|l| l.split(',').nth(k).is_some_and(|v| !v.trim().is_empty()))
     }
 
     /// The twist commands as `(t_s, φ)` rows for [`softbci_core::sim::effects::replay_actuation`].
@@ -372,14 +422,59 @@ mod tests {
             e.contains("line 3") && e.contains("does not increase"),
             "{e}"
         );
-        let e = err(TidyRun::parse(&format!("{head}0,1,1,,\n1,,1,,\n")));
-        assert!(e.contains("line 3") && e.contains("phi_goal_1_rad"), "{e}");
+        let e = err(TidyRun::parse(&format!("{head}0,1,1,,\n1,,1,,\n2,1,1,,\n")));
+        assert!(
+            e.contains("line 3")
+                && e.contains("`phi_goal_1_rad` is empty between commanded rows (lines 2 to 4)"),
+            "{e}"
+        );
+        let e = err(TidyRun::parse(&format!("{head}0,1,1,,\n1,1,,,\n2,1,1,,\n")));
+        assert!(
+            e.contains("line 3") && e.contains("`phi_goal_2_rad`"),
+            "{e}"
+        );
+        let e = err(TidyRun::parse(&format!("{head}0,,,1,110\n1,,,1,110\n")));
+        assert!(e.contains("no row has both twist commands"), "{e}");
+        let e = err(TidyRun::parse(&format!(
+            "{head}0,,,1,110\n1,1,1,1,110\n2,,1,1,110\n"
+        )));
+        assert!(e.contains("fewer than two rows with twist commands"), "{e}");
         let e = err(TidyRun::parse(&format!("{head}0,1,NaN,,\n1,1,1,,\n")));
         assert!(e.contains("line 2") && e.contains("not finite"), "{e}");
         let e = err(TidyRun::parse("t_s,phi_goal_1_rad\n0,1\n"));
         assert!(e.contains("no column `phi_goal_2_rad`"), "{e}");
         let e = err(TidyRun::parse(&format!("{head}0,1,1,\n")));
         assert!(e.contains("line 2") && e.contains("5 fields"), "{e}");
+    }
+
+    #[test]
+    fn rows_before_the_first_and_after_the_last_twist_command_are_left_out_and_counted() {
+        let head = "t_s,phi_goal_1_rad,phi_goal_2_rad,ee_x_mm,ee_y_mm\n";
+        // The pose plotted from 0 s and to 0.15 s, the commands only from 0.05 to 0.1 s.
+        let run = TidyRun::parse(&format!(
+            "{head}0,,,-1,110\n0.025,,,-1,110\n0.05,1,2,-1,110.5\n0.075,1.5,2,-2,111\n\
+             0.1,1.5,2.5,-3,112\n0.125,,2.5,-3,112\n0.15,,,-3,112\n"
+        ))
+        .unwrap();
+        assert_eq!(run.t_secs, vec![0.05, 0.075, 0.1]);
+        assert_eq!(run.phi_rad, vec![[1.0, 2.0], [1.5, 2.0], [1.5, 2.5]]);
+        assert_eq!(
+            run.ee_m,
+            vec![
+                Some([-1e-3, 0.1105]),
+                Some([-2e-3, 0.111]),
+                Some([-3e-3, 0.112])
+            ]
+        );
+        assert_eq!(run.rows_without_command, [2, 2]);
+        // The rest pose is the first commanded row's: no command has acted before it.
+        assert_eq!(run.rest_pose_m(), Some([-1e-3, 0.1105]));
+        let full = TidyRun::parse(&format!("{head}0,1,1,,\n0.025,1,1.5,1,110\n")).unwrap();
+        assert_eq!(full.rows_without_command, [0, 0]);
+        // A run whose commands start after its first row is still found by fit-plant.
+        assert!(TidyRun::has_twist_commands(&format!(
+            "{head}0,,,-1,110\n0.025,1,1,-1,110\n"
+        )));
     }
 
     #[test]

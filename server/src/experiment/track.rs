@@ -448,6 +448,9 @@ pub struct TrackReport {
     /// Mean distance of the simulated end effector from the attractor over the last 10 % of
     /// the run, mm (attractor mode).
     pub final_attractor_error_mm: Option<f64>,
+    /// Rows of the file left out before the first and after the last twist command (actuation
+    /// mode; see [`TidyRun::parse`]).
+    pub rows_without_command: Option<[usize; 2]>,
     /// Per setpoint step, simulated against real (a run that followed `setpoint_x/y`).
     pub steps: Option<StepsReport>,
     /// The same run on the `--compare` plant (None without one).
@@ -616,7 +619,7 @@ fn simulate_on(
                 / tail.len().max(1) as f64;
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v6",
+                    schema: "softbci.track.v7",
                     mode: "attractor",
                     input: path.display().to_string(),
                     followed: Some(stem),
@@ -636,6 +639,7 @@ fn simulate_on(
                     rms_window_secs: window,
                     nozzle,
                     final_attractor_error_mm: Some(final_err * 1e3),
+                    rows_without_command: None,
                     steps,
                     comparison: None,
                 },
@@ -660,7 +664,7 @@ fn simulate_on(
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v6",
+                    schema: "softbci.track.v7",
                     mode: "actuation",
                     input: path.display().to_string(),
                     followed: None,
@@ -680,6 +684,7 @@ fn simulate_on(
                     rms_window_secs: window,
                     nozzle: None,
                     final_attractor_error_mm: None,
+                    rows_without_command: Some(run.rows_without_command),
                     steps: None,
                     comparison: None,
                 },
@@ -821,6 +826,14 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             r.t_end_secs - r.t_start_secs,
             r.plant
         ),
+    }
+    if let Some([before, after]) = r.rows_without_command
+        && before + after > 0
+    {
+        println!(
+            "replayed the commanded span: {before} rows before the first and {after} after the \
+             last twist command left out"
+        );
     }
     if let Some(n) = &r.nozzle {
         println!(
@@ -1139,7 +1152,7 @@ mod tests {
         );
         let report: serde_json::Value =
             serde_json::from_str(&read(dir.join("report.json"))).unwrap();
-        assert_eq!(report["schema"], "softbci.track.v6");
+        assert_eq!(report["schema"], "softbci.track.v7");
         assert_eq!(report["comparison"]["plant"], "nominal");
         assert!((report["comparison"]["closer_by"].as_f64().unwrap() - n / f).abs() < 1e-9);
         let _ = std::fs::remove_dir_all(&dir);
@@ -1327,6 +1340,75 @@ mod tests {
             EndEffectorArg::Attachment.resolve(true),
             EndEffectorArg::Attachment
         );
+    }
+
+    #[test]
+    fn a_replay_covers_the_commanded_span_of_a_file_whose_pose_is_plotted_longer() {
+        // 113825 as a plot whose pose curve starts 4 rows before and ends 3 rows after its
+        // command curve: the replay is that of the commanded rows alone, sample for sample.
+        let text = std::fs::read_to_string(robot_data().join("iser-2023/20230925_113825_tidy.csv"))
+            .unwrap();
+        let mut lines: Vec<String> = text.lines().map(String::from).collect();
+        let header = lines.remove(0);
+        let cols: Vec<&str> = header.split(',').collect();
+        let (i1, i2) = (
+            cols.iter().position(|c| *c == "phi_goal_1_rad").unwrap(),
+            cols.iter().position(|c| *c == "phi_goal_2_rad").unwrap(),
+        );
+        let blank = |row: &str| {
+            let mut f: Vec<&str> = row.split(',').collect();
+            f[i1] = "";
+            f[i2] = "";
+            f.join(",")
+        };
+        let dt = 0.025;
+        let last_t: f64 = lines
+            .last()
+            .unwrap()
+            .split(',')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let mut plotted: Vec<String> = lines[..4].iter().map(|r| blank(r)).collect();
+        plotted.extend(lines[4..].iter().cloned());
+        for k in 1..=3 {
+            let mut f: Vec<String> = blank(lines.last().unwrap())
+                .split(',')
+                .map(String::from)
+                .collect();
+            f[0] = format!("{}", last_t + dt * f64::from(k));
+            plotted.push(f.join(","));
+        }
+        let commanded: Vec<String> = lines[4..].to_vec();
+        let dir = std::env::temp_dir().join(format!("softbci-track-span-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, rows: &[String]| {
+            let path = dir.join(name);
+            std::fs::write(&path, format!("{header}\n{}\n", rows.join("\n"))).unwrap();
+            path
+        };
+        let (a, b) = (
+            write("plotted.csv", &plotted),
+            write("commanded.csv", &commanded),
+        );
+        let replay = |p: &Path| {
+            simulate(&args(&format!(
+                "x track --actuation {} --plant fitted",
+                p.display()
+            )))
+            .unwrap()
+        };
+        let (long, short) = (replay(&a), replay(&b));
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(long.report.rows_without_command, Some([4, 3]));
+        assert_eq!(short.report.rows_without_command, Some([0, 0]));
+        assert_eq!(long.samples.len(), commanded.len());
+        assert_eq!(long.samples, short.samples);
+        assert_eq!(long.report.rms, short.report.rms);
+        // The zero is the first commanded row's pose, as in the trimmed file.
+        assert_eq!(long.report.effects, short.report.effects);
+        assert_eq!(long.report.rest_pose, RestPoseArg::Measured);
     }
 
     #[test]
@@ -1546,7 +1628,10 @@ mod tests {
         // A sys-id run has no twist command to replay.
         let sysid = robot_data().join("iser-2023/20230621_165020_tidy.csv");
         let e = refused(&format!("x track --actuation {}", sysid.display()));
-        assert!(e.contains("line 2") && e.contains("phi_goal_1_rad"), "{e}");
+        assert!(
+            e.contains("no row has both twist commands") && e.contains("phi_goal_1_rad"),
+            "{e}"
+        );
         let e = format!("{:#}", simulate(&args("x track")).unwrap_err());
         assert!(e.contains("--attractor"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
