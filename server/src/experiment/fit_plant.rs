@@ -320,6 +320,47 @@ pub struct ContactTerm<'a> {
     pub window: [f64; 2],
 }
 
+/// RMS distance (m) of `effects` following the run of `c` from its first measured point, with
+/// the ADL task's nozzle, over `c.window`: the approach of a contact run, before the contact, as
+/// the fit's objective counts it.
+///
+/// # Errors
+/// As [`contact_track`].
+pub fn approach_rms_m(c: &ContactTerm<'_>, effects: &PlantEffects) -> anyhow::Result<f64> {
+    Ok(contact_track(c, effects, ButtonConfig::default().centre_m, Some(c.window))?.1)
+}
+
+/// The part of a contact run that the plant's fit counts (`--fit-contact-approach`): `none`, or
+/// `START,END` s, finite, `0 <= START < END <= contact_start` (it ends before the contact, which
+/// only places the nozzle after the plant's fit).
+///
+/// # Errors
+/// Anything else, naming the option.
+pub fn approach_window(arg: &str, contact_start: f64) -> anyhow::Result<Option<[f64; 2]>> {
+    if arg.trim() == "none" {
+        return Ok(None);
+    }
+    let v: Vec<f64> = arg
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| {
+            anyhow::anyhow!("--fit-contact-approach {arg}: {e}; give START,END or none")
+        })?;
+    match *v.as_slice() {
+        [a, b] if a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= contact_start => {
+            Ok(Some([a, b]))
+        }
+        [a, b] if a.is_finite() && b.is_finite() && 0.0 <= a && a < b => bail!(
+            "--fit-contact-approach {arg}: must end by {contact_start} s, where \
+             --fit-contact-window starts (the contact places the nozzle after the plant's fit)"
+        ),
+        _ => bail!(
+            "--fit-contact-approach {arg}: give START,END seconds with 0 <= START < END, or none"
+        ),
+    }
+}
+
 /// Bounds of the fitted nozzle's depth, mm: how far the cap's centre sits from the ADL task's
 /// along its pressing direction (positive: farther in, away from the robot).
 pub const NOZZLE_DEPTH_BOUNDS_MM: (f64, f64) = (-10.0, 6.0);
@@ -551,6 +592,7 @@ pub fn fit(
     bounds: &[Bound],
     train: &[&TidyRun],
     closed_loop: Option<ClosedLoopTerm<'_>>,
+    approach: Option<ContactTerm<'_>>,
     rest_pose: RestPose,
     search: Search,
 ) -> anyhow::Result<(Vec<f64>, PlantFit)> {
@@ -567,7 +609,8 @@ pub fn fit(
     {
         bail!("--fit-closed-loop-weight {}: must be in (0, 100]", c.weight);
     }
-    let runs = train.len() as f64 + closed_loop.map_or(0.0, |c| c.weight);
+    let runs =
+        train.len() as f64 + closed_loop.map_or(0.0, |c| c.weight) + approach.map_or(0.0, |_| 1.0);
     let mean_rms = |e: &PlantEffects| -> anyhow::Result<f64> {
         let mut s = 0.0;
         for r in train {
@@ -575,6 +618,9 @@ pub fn fit(
         }
         if let Some(c) = closed_loop {
             s += c.weight * closed_loop_rms_m(c.curves, e)?;
+        }
+        if let Some(c) = &approach {
+            s += approach_rms_m(c, e)?;
         }
         Ok(s / runs.max(1.0))
     };
@@ -691,7 +737,8 @@ pub struct ContactFit {
 /// with the ADL task's nozzle and with the fitted one, mm.
 #[derive(Debug, Clone, Serialize)]
 pub struct ContactPart {
-    /// Which part: `whole run`, `before the contact`, `the contact (fitted)`, `after the contact`.
+    /// Which part: `whole run`, `before the contact` (`before (in the plant fit)` when
+    /// `--fit-contact-approach` counts it), `the contact (fitted)`, `after the contact`.
     pub part: &'static str,
     /// Its time, s.
     pub window_secs: [f64; 2],
@@ -715,6 +762,7 @@ pub fn contact_stage(
     gains: super::GainsArg,
     c: &ContactTerm<'_>,
     effects: &PlantEffects,
+    approach_in_fit: bool,
 ) -> anyhow::Result<ContactFit> {
     let (centre, depth_m, _, evaluations) = fit_nozzle(c, effects, NOZZLE_DEPTH_EVALS)?;
     let task = ButtonConfig::default().centre_m;
@@ -726,7 +774,12 @@ pub fn contact_stage(
     let [a, b] = c.window;
     let mut windows = vec![("whole run", [0.0, end])];
     if a > 0.0 {
-        windows.push(("before the contact", [0.0, a]));
+        let part = if approach_in_fit {
+            "before (in the plant fit)"
+        } else {
+            "before the contact"
+        };
+        windows.push((part, [0.0, a]));
     }
     windows.push(("the contact (fitted)", [a, b.min(end)]));
     if b < end {
@@ -769,7 +822,7 @@ fn contact_lines(c: &ContactFit) -> String {
     let mut out = format!(
         "contact of {} (gains {}), fitted over {}–{} s with the plant fixed: nozzle centre \
          ({:.1}, {:.1}) mm, {:+.2} mm along its pressing direction from the ADL task's ({:.1}, {:.1})\n\
-         part                  window [s]   nominal  nominal, fitted nozzle  fitted, task's nozzle  fitted  closer by (same nozzle)\n",
+         part                       window [s]   nominal  nominal, fitted nozzle  fitted, task's nozzle  fitted  closer by (same nozzle)\n",
         c.run,
         crate::wire::name_of(&c.gains),
         c.window_secs[0],
@@ -782,7 +835,7 @@ fn contact_lines(c: &ContactFit) -> String {
     );
     for p in &c.parts {
         out += &format!(
-            "{:<21} {:>5.0}–{:<5.0} {:>8.2} {:>23.2} {:>22.2} {:>7.2}  {:.2}× ({:.2}×)\n",
+            "{:<26} {:>5.0}–{:<5.0} {:>8.2} {:>23.2} {:>22.2} {:>7.2}  {:.2}× ({:.2}×)\n",
             p.part,
             p.window_secs[0],
             p.window_secs[1],
@@ -900,6 +953,28 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("--fit-closed-loop {path}"))?,
         )),
     };
+    // The contact run: its approach counts in the plant's fit, its contact places the nozzle.
+    let contact_run = match t.fit_contact.as_str() {
+        "none" => None,
+        path => {
+            let curves = LongCurves::read(Path::new(path))
+                .with_context(|| format!("--fit-contact {path}"))?;
+            let window = match t.fit_contact_window.as_slice() {
+                &[a, b] => [a, b],
+                w => bail!("--fit-contact-window {w:?}: give START,END seconds"),
+            };
+            let approach = approach_window(&t.fit_contact_approach, window[0])?;
+            Some((path.to_string(), curves, window, approach))
+        }
+    };
+    let contact_gains = t.fit_contact_gains.gains()?;
+    let approach_term = contact_run.as_ref().and_then(|(_, curves, _, approach)| {
+        approach.map(|window| ContactTerm {
+            curves,
+            gains: contact_gains,
+            window,
+        })
+    });
     let rest_pose = t.fit_zero.in_fit();
     let mut names = t.fit_params.clone();
     if rest_pose == RestPose::Measured && t.fit_params == DEFAULT_FIT_PARAMS.map(String::from) {
@@ -914,6 +989,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             curves: c,
             weight: t.fit_closed_loop_weight,
         }),
+        approach_term,
         rest_pose,
         Search {
             sweeps: t.fit_sweeps,
@@ -951,22 +1027,36 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             steps: super::track::compare_steps(c, &fitted_samples),
         });
     }
-    let contact = match t.fit_contact.as_str() {
-        "none" => None,
-        path => {
-            let curves = LongCurves::read(Path::new(path))
-                .with_context(|| format!("--fit-contact {path}"))?;
-            let window = match t.fit_contact_window.as_slice() {
-                &[a, b] => [a, b],
-                w => bail!("--fit-contact-window {w:?}: give START,END seconds"),
-            };
+    if let (Some(c), Some((path, ..))) = (&approach_term, &contact_run) {
+        let [a, b] = c.window;
+        per_run.push(RunFit {
+            run: format!(
+                "{path} {a}–{b} s (approach, from its first measured point, attachment, gains {})",
+                crate::wire::name_of(&t.fit_contact_gains)
+            ),
+            held_out: false,
+            nominal_rms_mm: approach_rms_m(c, &PlantEffects::default())? * 1e3,
+            fitted_rms_mm: approach_rms_m(c, &effects)? * 1e3,
+            nominal_zeroed_rms_mm: None,
+            steps: None,
+        });
+    }
+    let contact = match &contact_run {
+        None => None,
+        Some((path, curves, window, approach)) => {
             let term = ContactTerm {
-                curves: &curves,
-                gains: t.fit_contact_gains.gains()?,
-                window,
+                curves,
+                gains: contact_gains,
+                window: *window,
             };
-            let c = contact_stage(path, t.fit_contact_gains, &term, &effects)
-                .with_context(|| format!("--fit-contact {path}"))?;
+            let c = contact_stage(
+                path,
+                t.fit_contact_gains,
+                &term,
+                &effects,
+                approach.is_some(),
+            )
+            .with_context(|| format!("--fit-contact {path}"))?;
             effects
                 .calibration
                 .get_or_insert_with(Calibration::default)
@@ -979,7 +1069,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let header = format!(
         "# Fitted by `softbci experiment fit-plant` to the iser-2023 closed-loop runs except {} \
-         (held out){}{}{}; see docs/plant.md.\n",
+         (held out){}{}{}{}; see docs/plant.md.\n",
         t.holdout,
         closed_loop.as_ref().map_or(String::new(), |(p, _)| {
             let w = t.fit_closed_loop_weight;
@@ -990,6 +1080,16 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             };
             format!(" and the closed loop of {p}{weight}")
         }),
+        match (&approach_term, &contact_run) {
+            (Some(c), Some((path, ..))) => format!(
+                ", and {path} from its first measured point over {}–{} s, before its contact \
+                 (gains {})",
+                c.window[0],
+                c.window[1],
+                crate::wire::name_of(&t.fit_contact_gains)
+            ),
+            _ => String::new(),
+        },
         contact.as_ref().map_or(String::new(), |c| format!(
             "; the nozzle's place (`[calibration] nozzle_centre_m`) to the contact of {} ({}–{} s, \
              gains {}, the plant fixed)",
@@ -1005,7 +1105,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     std::fs::write(&plant_path, &toml_text)
         .with_context(|| format!("writing {}", plant_path.display()))?;
     let report = FitPlantReport {
-        schema: "softbci.fit-plant.v5",
+        schema: "softbci.fit-plant.v6",
         fit: fit_report,
         runs: per_run,
         contact,
@@ -1103,7 +1203,7 @@ mod tests {
         }
         let curves = LongCurves::parse(&text).unwrap();
         // The replay alone fixes its dead time and says nothing of the servo's own.
-        let (x, _) = fit(&bounds, &[&run], None, RestPose::Plant, search(2, 10)).unwrap();
+        let (x, _) = fit(&bounds, &[&run], None, None, RestPose::Plant, search(2, 10)).unwrap();
         assert!((x[0] - 0.17).abs() < 0.01, "{x:?}");
         // With the closed loop the servo's comes out too: only a delay in the loop slows it.
         let term = |weight| {
@@ -1112,7 +1212,15 @@ mod tests {
                 weight,
             })
         };
-        let (x, _) = fit(&bounds, &[&run], term(1.0), RestPose::Plant, search(2, 10)).unwrap();
+        let (x, _) = fit(
+            &bounds,
+            &[&run],
+            term(1.0),
+            None,
+            RestPose::Plant,
+            search(2, 10),
+        )
+        .unwrap();
         assert!(
             (x[0] - 0.17).abs() < 0.01 && (x[1] - 0.05).abs() < 0.01,
             "replay dead time {}, dead time {}",
@@ -1126,8 +1234,15 @@ mod tests {
             replay_rms_m(&run, &nominal).unwrap(),
             closed_loop_rms_m(&curves, &nominal).unwrap(),
         );
-        let (_, at_start) =
-            fit(&bounds, &[&run], term(3.0), RestPose::Plant, search(0, 1)).unwrap();
+        let (_, at_start) = fit(
+            &bounds,
+            &[&run],
+            term(3.0),
+            None,
+            RestPose::Plant,
+            search(0, 1),
+        )
+        .unwrap();
         let weighted = (replay + 3.0 * closed) / 4.0 * 1e3;
         assert!((at_start.nominal_train_rms_mm - weighted).abs() < 1e-9);
         assert!(
@@ -1135,7 +1250,15 @@ mod tests {
             "the weight must make a difference"
         );
         for bad in [0.0, -1.0, f64::NAN, 1e3] {
-            let e = fit(&bounds, &[&run], term(bad), RestPose::Plant, search(0, 1)).unwrap_err();
+            let e = fit(
+                &bounds,
+                &[&run],
+                term(bad),
+                None,
+                RestPose::Plant,
+                search(0, 1),
+            )
+            .unwrap_err();
             assert!(e.to_string().contains("--fit-closed-loop-weight"), "{e}");
         }
         // The fitted file keeps it beside a zero it asks for.
@@ -1161,7 +1284,8 @@ mod tests {
         let bounds = bounds_of(&names).unwrap();
         let truth_x = [0.0, 40.0, 0.0, 1.1, 0.01, 0.95, -0.015];
         let run = synthetic(&effects_of(&bounds, &truth_x));
-        let (x, report) = fit(&bounds, &[&run], None, RestPose::Plant, search(5, 12)).unwrap();
+        let (x, report) =
+            fit(&bounds, &[&run], None, None, RestPose::Plant, search(5, 12)).unwrap();
         assert!(
             report.fitted_train_rms_mm < 0.2 * report.nominal_train_rms_mm,
             "{report:?}"
@@ -1184,7 +1308,15 @@ mod tests {
             .map(|&sa| synthetic(&effects_of(&all, &[1.1, 0.95, sa])))
             .collect();
         let train: Vec<&TidyRun> = runs.iter().collect();
-        let (x, zeroed) = fit(&bounds, &train, None, RestPose::Measured, search(4, 12)).unwrap();
+        let (x, zeroed) = fit(
+            &bounds,
+            &train,
+            None,
+            None,
+            RestPose::Measured,
+            search(4, 12),
+        )
+        .unwrap();
         assert!((x[0] - 1.1).abs() < 0.03, "stiffness scale {}", x[0]);
         assert!((x[1] - 0.95).abs() < 0.02, "elongation coupling {}", x[1]);
         assert!(zeroed.fitted_train_rms_mm < 0.1, "{zeroed:?}");
@@ -1194,13 +1326,13 @@ mod tests {
         assert!((m.sigma_a_eq_offset[0] - 0.0025).abs() < 0.001, "{m:?}");
         assert_eq!(e.rest_pose(), RestPose::Measured);
         // Fitting one rest offset for both runs instead leaves each about 0.5 mm off.
-        let (_, one) = fit(&all, &train, None, RestPose::Plant, search(4, 12)).unwrap();
+        let (_, one) = fit(&all, &train, None, None, RestPose::Plant, search(4, 12)).unwrap();
         assert!(
             one.fitted_train_rms_mm > 3.0 * zeroed.fitted_train_rms_mm
                 && one.fitted_train_rms_mm > 0.3,
             "{one:?} vs {zeroed:?}"
         );
-        let e = fit(&all, &train, None, RestPose::Measured, search(1, 4)).unwrap_err();
+        let e = fit(&all, &train, None, None, RestPose::Measured, search(1, 4)).unwrap_err();
         assert!(
             e.to_string()
                 .contains("sigma_a_eq_offset is set by the runs' zeros"),
@@ -1268,6 +1400,96 @@ mod tests {
         assert_eq!(m.shear_stiffness_scale, [0.5, 0.5]);
     }
 
+    /// The long-format run `head` (its attractor curves) with `samples`' end effector, every
+    /// fifth sample, as its measured end effector.
+    fn measured_as(head: &str, samples: &[TrackSample]) -> LongCurves {
+        let mut text = head.to_string();
+        for (axis, of) in [("x", 0), ("y", 1)] {
+            for s in samples.iter().step_by(5) {
+                let v = [s.ee.x_m, s.ee.y_m][of] * 1e3;
+                text += &format!("endeffector_{axis},{},{v}\n", s.t_secs);
+            }
+        }
+        LongCurves::parse(&text).unwrap()
+    }
+
+    #[test]
+    fn the_approach_of_a_contact_run_counts_as_one_run_of_the_fit_and_ends_before_the_contact() {
+        // A robot whose rods stiffen with twist less than the model's (twist stiffening 0.4)
+        // followed an attractor from a bent pose, as the ADL run began: from (-20, 145) mm to
+        // (10, 150) over 12 s, held to 20 s.
+        let bounds = bounds_of(&["mismatch.twist_stiffness_scale"]).unwrap();
+        let truth = effects_of(&bounds, &[0.4]);
+        let head = "curve,t_s,value_mm\n\
+                    attractor_x,0,-20\nattractor_x,12,10\nattractor_x,20,10\n\
+                    attractor_y,0,145\nattractor_y,12,150\nattractor_y,20,150\n";
+        let unmeasured = LongCurves::parse(
+            &(head.to_string()
+                + "endeffector_x,0,-20\nendeffector_x,20,-20\nendeffector_y,0,145\nendeffector_y,20,145\n"),
+        )
+        .unwrap();
+        let gains = super::super::GainsArg::Run.gains().unwrap();
+        let probe = ContactTerm {
+            curves: &unmeasured,
+            gains,
+            window: [0.0, 20.0],
+        };
+        let task = ButtonConfig::default().centre_m;
+        let (samples, _) = contact_track(&probe, &truth, task, None).unwrap();
+        let curves = measured_as(head, &samples);
+        let approach = ContactTerm {
+            curves: &curves,
+            ..probe
+        };
+        let nominal = PlantEffects::default();
+        let off = approach_rms_m(&approach, &nominal).unwrap();
+        assert!(off > 5e-4, "the nominal plant must differ: {off} m");
+        // The approach alone recovers the twist stiffening.
+        let (x, report) = fit(
+            &bounds,
+            &[],
+            None,
+            Some(approach),
+            RestPose::Plant,
+            search(2, 12),
+        )
+        .unwrap();
+        assert!((x[0] - 0.4).abs() < 0.05, "twist stiffening {}", x[0]);
+        assert!(
+            report.fitted_train_rms_mm < 0.1 * report.nominal_train_rms_mm,
+            "{report:?}"
+        );
+        // Beside a replay it counts as one run of the mean.
+        let run = synthetic(&nominal);
+        let (_, at_start) = fit(
+            &bounds,
+            &[&run],
+            None,
+            Some(approach),
+            RestPose::Plant,
+            search(0, 1),
+        )
+        .unwrap();
+        let replay = replay_rms_m(&run, &nominal).unwrap();
+        assert!((at_start.nominal_train_rms_mm - (replay + off) / 2.0 * 1e3).abs() < 1e-9);
+        // The option: none, or a window ending by the contact's start.
+        assert_eq!(approach_window("none", 74.0).unwrap(), None);
+        assert_eq!(approach_window("0,74", 74.0).unwrap(), Some([0.0, 74.0]));
+        assert_eq!(
+            approach_window(" 10 , 60 ", 74.0).unwrap(),
+            Some([10.0, 60.0])
+        );
+        let e = approach_window("0,80", 74.0).unwrap_err().to_string();
+        assert!(
+            e.contains("--fit-contact-approach 0,80") && e.contains("must end by 74"),
+            "{e}"
+        );
+        for bad in ["60,10", "-1,10", "0,inf", "0", "0,1,2", "a,b"] {
+            let e = approach_window(bad, 74.0).unwrap_err().to_string();
+            assert!(e.contains(&format!("--fit-contact-approach {bad}")), "{e}");
+        }
+    }
+
     #[test]
     fn the_contact_stage_finds_where_a_synthetic_run_s_nozzle_was_and_reports_each_part() {
         // A robot (the nominal plant) pressed a nozzle 4 mm nearer than the ADL task's along the
@@ -1291,19 +1513,19 @@ mod tests {
         };
         let nominal = PlantEffects::default();
         let (samples, _) = contact_track(&probe, &nominal, truth_m, None).unwrap();
-        let mut text = head.to_string();
-        for (axis, of) in [("x", 0), ("y", 1)] {
-            for s in samples.iter().step_by(5) {
-                let v = [s.ee.x_m, s.ee.y_m][of] * 1e3;
-                text += &format!("endeffector_{axis},{},{v}\n", s.t_secs);
-            }
-        }
-        let curves = LongCurves::parse(&text).unwrap();
+        let curves = measured_as(head, &samples);
         let term = ContactTerm {
             curves: &curves,
             ..probe
         };
-        let c = contact_stage("synthetic", super::super::GainsArg::Run, &term, &nominal).unwrap();
+        let c = contact_stage(
+            "synthetic",
+            super::super::GainsArg::Run,
+            &term,
+            &nominal,
+            false,
+        )
+        .unwrap();
         // The depth is found to 0.1 mm (the bracket resolves it to about 0.05 mm), and the centre
         // is on the pressing line through the task's.
         assert!((c.depth_mm + 4.0).abs() < 0.1, "{c:?}");

@@ -319,6 +319,13 @@ pub struct TrackArgs {
     /// fit-plant: the part of the `--fit-contact` run fitted, s (the ADL run's contact).
     #[arg(long, value_name = "START,END", value_delimiter = ',', default_values_t = [74.0, 104.0])]
     pub fit_contact_window: Vec<f64>,
+    /// fit-plant: the part of the `--fit-contact` run before its contact, `START,END` s, whose
+    /// RMS counts as one more run of the plant's objective (the run followed from its first
+    /// measured point with the ADL task's nozzle, under `--fit-contact-gains`); it must end by
+    /// the start of `--fit-contact-window`. `none` leaves it out: the run then only places the
+    /// nozzle.
+    #[arg(long, value_name = "START,END|none", default_value = "0,74")]
+    pub fit_contact_approach: String,
     /// fit-plant: the gains the `--fit-contact` run is followed with.
     #[arg(long, value_enum, default_value = "run")]
     pub fit_contact_gains: GainsArg,
@@ -1064,6 +1071,12 @@ mod tests {
         let old = parse_plant(include_str!("../../../config/plant-fitted-stop24.toml")).unwrap();
         assert_eq!(old.mismatch.unwrap().twist_stiffness_scale, [1.0; 2]);
         assert_ne!(old, e);
+        // Stop 31's fit, whose figures docs/plant.md keeps (stops 26–31), reads too, and is not
+        // the committed one: it fitted the rods' twist stiffening without the ADL run's approach.
+        let s31 = parse_plant(include_str!("../../../config/plant-fitted-stop31.toml")).unwrap();
+        assert_ne!(s31, e);
+        let (m31, m) = (s31.mismatch.unwrap(), e.mismatch.unwrap());
+        assert!(m31.twist_stiffness_scale[0] < m.twist_stiffness_scale[0]);
     }
 
     #[test]
