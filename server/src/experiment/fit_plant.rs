@@ -584,7 +584,10 @@ pub struct Search {
 pub const POLISH_WIDTH: f64 = 0.05;
 
 /// Fits the parameters `bounds` to `train` as `search` says, each replay zeroed at its first
-/// pose if `rest_pose` is [`RestPose::Measured`]; returns the parameter values and the report.
+/// pose if `rest_pose` is [`RestPose::Measured`]; the objective is the mean RMS over the
+/// replays, the `closed_loop` run (counted as its weight) and the `approach` of a contact run
+/// ([`approach_rms_m`], counted as one run), where given. Returns the parameter values and the
+/// report.
 ///
 /// # Errors
 /// A failed replay, or a fitted rest offset with `rest_pose` measured (the zeros set them).
@@ -1049,12 +1052,13 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
                 gains: contact_gains,
                 window: *window,
             };
+            // The part before the contact is the fitted approach only if that is the window.
             let c = contact_stage(
                 path,
                 t.fit_contact_gains,
                 &term,
                 &effects,
-                approach.is_some(),
+                *approach == Some([0.0, window[0]]),
             )
             .with_context(|| format!("--fit-contact {path}"))?;
             effects
