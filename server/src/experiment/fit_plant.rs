@@ -347,18 +347,23 @@ pub fn approach_window(arg: &str, contact_start: f64) -> anyhow::Result<Option<[
         .map_err(|e| {
             anyhow::anyhow!("--fit-contact-approach {arg}: {e}; give START,END or none")
         })?;
-    match *v.as_slice() {
-        [a, b] if a.is_finite() && b.is_finite() && 0.0 <= a && a < b && b <= contact_start => {
-            Ok(Some([a, b]))
-        }
-        [a, b] if a.is_finite() && b.is_finite() && 0.0 <= a && a < b => bail!(
+    let &[a, b] = v.as_slice() else {
+        bail!(
+            "--fit-contact-approach {arg}: give START,END seconds with 0 <= START < END, or none"
+        );
+    };
+    if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
+        bail!(
+            "--fit-contact-approach {arg}: give START,END seconds with 0 <= START < END, or none"
+        );
+    }
+    if b > contact_start {
+        bail!(
             "--fit-contact-approach {arg}: must end by {contact_start} s, where \
              --fit-contact-window starts (the contact places the nozzle after the plant's fit)"
-        ),
-        _ => bail!(
-            "--fit-contact-approach {arg}: give START,END seconds with 0 <= START < END, or none"
-        ),
+        );
     }
+    Ok(Some([a, b]))
 }
 
 /// Bounds of the fitted nozzle's depth, mm: how far the cap's centre sits from the ADL task's

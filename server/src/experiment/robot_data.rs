@@ -193,10 +193,8 @@ struct TidyRow {
     line: usize,
     /// `t_s`.
     t: f64,
-    /// Both twist commands, if both cells are given.
-    phi_rad: Option<[f64; 2]>,
-    /// The first empty twist column's name (when `phi_rad` is None).
-    empty: &'static str,
+    /// The two twist commands, each if its cell is given.
+    phi_rad: [Option<f64>; 2],
     /// The pose, if both coordinates are given.
     ee: Option<[f64; 2]>,
 }
@@ -249,13 +247,7 @@ impl TidyRun {
                 "" => Ok(None),
                 v => number(v, line, name).map(Some),
             };
-            let (p1, p2) = (phi(ip1, "phi_goal_1_rad")?, phi(ip2, "phi_goal_2_rad")?);
-            let phi_rad = p1.zip(p2).map(|(a, b)| [a, b]);
-            let empty = if p1.is_none() {
-                "phi_goal_1_rad"
-            } else {
-                "phi_goal_2_rad"
-            };
+            let phi_rad = [phi(ip1, "phi_goal_1_rad")?, phi(ip2, "phi_goal_2_rad")?];
             let opt = |k: Option<usize>, name: &str| -> anyhow::Result<Option<f64>> {
                 match k {
                     Some(k) if !f[k].trim().is_empty() => {
@@ -272,13 +264,13 @@ impl TidyRun {
                 line,
                 t,
                 phi_rad,
-                empty,
                 ee,
             });
         }
+        let commanded = |r: &TidyRow| r.phi_rad.iter().all(Option::is_some);
         let (Some(first), Some(last)) = (
-            rows.iter().position(|r| r.phi_rad.is_some()),
-            rows.iter().rposition(|r| r.phi_rad.is_some()),
+            rows.iter().position(commanded),
+            rows.iter().rposition(commanded),
         ) else {
             bail!(
                 "no row has both twist commands (`phi_goal_1_rad`, `phi_goal_2_rad`): a run \
@@ -287,18 +279,22 @@ impl TidyRun {
         };
         run.rows_without_command = [first, rows.len() - 1 - last];
         for r in &rows[first..=last] {
-            let Some(phi_rad) = r.phi_rad else {
+            let [Some(phi_1), Some(phi_2)] = r.phi_rad else {
                 bail!(
                     "line {}: `{}` is empty between commanded rows (lines {} to {}): the command \
                      there is unknown",
                     r.line,
-                    r.empty,
+                    if r.phi_rad[0].is_none() {
+                        "phi_goal_1_rad"
+                    } else {
+                        "phi_goal_2_rad"
+                    },
                     rows[first].line,
                     rows[last].line
                 );
             };
             run.t_secs.push(r.t);
-            run.phi_rad.push(phi_rad);
+            run.phi_rad.push([phi_1, phi_2]);
             run.ee_m.push(r.ee);
         }
         if run.t_secs.len() < 2 {
