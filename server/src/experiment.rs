@@ -151,7 +151,7 @@ pub fn build(args: &ExperimentArgs) -> anyhow::Result<(RunConfig, RunSettings)> 
         bail!("fit searches the label-level participant; run setpoint with --participant eeg");
     }
     let (sequence, steps) = setpoint_steps(args)?;
-    let gains = match (args.stiffness, args.gains) {
+    let gains = match (args.stiffness, args.gains.unwrap_or(GainsArg::Paper)) {
         (StiffnessArg::Paper, g) => g,
         (StiffnessArg::Isotropic, GainsArg::Paper | GainsArg::Isotropic) => GainsArg::Isotropic,
         // The participant presses with the `press` preset, the paper's stiffness.

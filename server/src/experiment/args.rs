@@ -162,9 +162,12 @@ pub struct ExperimentArgs {
     /// Setpoint sequence: `paper` (the original's seed-0 sequence) or `random:SEED`.
     #[arg(long, value_name = "SEQ", default_value = "paper")]
     pub sequence: String,
-    /// ADL stiffness.
-    #[arg(long, value_enum, default_value = "paper")]
-    pub gains: GainsArg,
+    /// The controller's gains: for `adl`, its stiffness (default `paper`); for `track
+    /// --attractor`, the gains the run is followed with (default: the run's own, see
+    /// `RunConditions`: `run`, the launch file's, for a file named `adl…`, else `isotropic`,
+    /// the 300·I N/m of the BCI study's setpoint runs).
+    #[arg(long, value_enum)]
+    pub gains: Option<GainsArg>,
     /// ADL: who sets the stiffness (`participant`: BMI-chosen presets; `paper`: fixed `--gains`).
     #[arg(long, value_enum, default_value = "paper")]
     pub stiffness: StiffnessArg,

@@ -12,7 +12,8 @@
 //! [`PlantEffects`] (unknown keys and unphysical values are refused, naming the key). The robot
 //! starts at rest (q = q̇ = 0, φ = 0), or with `--start measured` (attractor mode) at rest where
 //! the file's first measured end-effector point is, for a run logged mid-session. `--nozzle adl`
-//! puts the ADL experiment's push button in the way; `--rest-pose measured` zeroes the plant at
+//! puts the ADL experiment's push button in the way. An attractor run's `--gains`, `--start` and
+//! `--nozzle`, where not given, are its experiment's ([`RunConditions`]); `--rest-pose measured` zeroes the plant at
 //! the file's first pose (`auto`, the default, does so for an open-loop replay when the plant
 //! file's `[calibration]` asks, as the fitted plant's does); `--rms-window` restricts the RMS to
 //! part of the run.
@@ -229,6 +230,143 @@ impl FollowOptions {
     };
 }
 
+/// How far a followed run's first measured end-effector point may be from the untwisted
+/// robot's end effector (the controller's model, as `--end-effector` and `--payload-kg` give
+/// it) for the run to count as begun at rest, m. A run that began at rest is within the rest
+/// length's ±1 % and the plots' digitisation (about 2 mm); the ADL run, logged 379 s into its
+/// session, starts 55 mm away.
+pub const AT_REST_WITHIN_M: f64 = 0.010;
+
+/// The conditions an `--attractor` run is followed under: each as given on the command line,
+/// else as the file's run had them.
+///
+/// The BMI study's files say which experiment they are in their name (`data/robot/README.md`:
+/// `privileged_…`, `adl_…`), and its experiments differ in the controller and the rig:
+/// - gains: `run` (the launch file's R(75°) diag(500, 200) N/m) for an ADL run, the 300·I N/m
+///   of the setpoint experiments (`isotropic`: the privileged baseline and the BCI runs,
+///   `spec/bmi-pipeline.md`) otherwise. For the ADL run the data README names the paper's
+///   R(1.31) diag(500, 50) instead; `docs/plant.md` ("The ADL run's approach in the fit") shows
+///   the two BMI runs agree with each other only under the launch file's, so that is the
+///   default and `--gains paper` the alternative;
+/// - nozzle: the ADL task's push button for an ADL run (its cap where the plant file's
+///   calibration places it), none otherwise;
+/// - start: at rest, unless the file's first measured point is more than
+///   [`AT_REST_WITHIN_M`] from where the untwisted robot's end effector is (a run logged
+///   mid-session), then there ([`StartArg::Measured`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunConditions {
+    /// The controller's gains.
+    pub gains: GainsArg,
+    /// Where the robot starts.
+    pub start: StartArg,
+    /// What the end effector can press.
+    pub nozzle: NozzleArg,
+    /// Whether the file's name marks it as an ADL run (`adl…`).
+    pub adl_run: bool,
+    /// The file's first measured end-effector point's distance from the untwisted robot's end
+    /// effector, mm (None without a measured end effector).
+    pub first_point_from_rest_mm: Option<f64>,
+    /// Which of `gains`, `start`, `nozzle` the file decided (not given on the command line).
+    pub from_file: Vec<&'static str>,
+}
+
+impl RunConditions {
+    /// The conditions of following `path` (read as `curves`) with `args`, for a robot of
+    /// `params` (end effector and payload as the run's).
+    ///
+    /// # Errors
+    /// A rest pose the nominal model cannot compute.
+    pub fn of(
+        args: &ExperimentArgs,
+        path: &Path,
+        curves: &LongCurves,
+        params: &HsaParams,
+    ) -> anyhow::Result<Self> {
+        let t = &args.track;
+        let adl_run = path
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().to_ascii_lowercase().starts_with("adl"));
+        let first_point_from_rest_mm = match curves.first_end_effector() {
+            Some(p) => {
+                let rest = PlantEffects::default()
+                    .rest_position_m(params)
+                    .context("the untwisted robot's end effector")?;
+                Some((Vec2::from(p) - rest).norm() * 1e3)
+            }
+            None => None,
+        };
+        let mut from_file = Vec::new();
+        let gains = args.gains.unwrap_or_else(|| {
+            from_file.push("gains");
+            if adl_run {
+                GainsArg::Run
+            } else {
+                GainsArg::Isotropic
+            }
+        });
+        let start = t.start.unwrap_or_else(|| {
+            from_file.push("start");
+            match first_point_from_rest_mm {
+                Some(d) if d > AT_REST_WITHIN_M * 1e3 => StartArg::Measured,
+                _ => StartArg::Rest,
+            }
+        });
+        let nozzle = t.nozzle.unwrap_or_else(|| {
+            from_file.push("nozzle");
+            if adl_run {
+                NozzleArg::Adl
+            } else {
+                NozzleArg::None
+            }
+        });
+        Ok(Self {
+            gains,
+            start,
+            nozzle,
+            adl_run,
+            first_point_from_rest_mm,
+            from_file,
+        })
+    }
+
+    /// One line on what the file decided, for the console (None if the command line gave all).
+    #[must_use]
+    pub fn describe(&self) -> Option<String> {
+        if self.from_file.is_empty() {
+            return None;
+        }
+        let run = if self.adl_run {
+            "an ADL run (the file's name starts with `adl`)"
+        } else {
+            "a setpoint run (the file's name does not start with `adl`)"
+        };
+        let mut parts = Vec::new();
+        if self.from_file.contains(&"gains") {
+            parts.push(format!("--gains {}", crate::wire::name_of(&self.gains)));
+        }
+        if self.from_file.contains(&"nozzle") {
+            parts.push(format!("--nozzle {}", crate::wire::name_of(&self.nozzle)));
+        }
+        if self.from_file.contains(&"start") {
+            let at = self
+                .first_point_from_rest_mm
+                .map_or(String::from("the file has no measured end effector"), |d| {
+                    format!(
+                        "its first measured point is {d:.1} mm from the untwisted robot's end effector"
+                    )
+                });
+            parts.push(format!(
+                "--start {} ({at})",
+                crate::wire::name_of(&self.start)
+            ));
+        }
+        Some(format!(
+            "run conditions from the file, {run}: {} (give the option to choose otherwise)",
+            parts.join(", ")
+        ))
+    }
+}
+
 /// How long [`StartArg::Measured`] holds the start twist before the run, s.
 pub const SETTLE_SECS: f64 = 5.0;
 
@@ -260,13 +398,15 @@ pub struct TrackArgs {
     /// the controller's model both carry it).
     #[arg(long, value_name = "KG", default_value_t = 0.0)]
     pub payload_kg: f64,
-    /// track --attractor: where the robot starts.
-    #[arg(long, value_enum, default_value = "rest")]
-    pub start: StartArg,
-    /// track --attractor: a nozzle the end effector can press (the ADL run pressed one from
-    /// 74 s to 104 s).
-    #[arg(long, value_enum, default_value = "none")]
-    pub nozzle: NozzleArg,
+    /// track --attractor: where the robot starts (default: where the run started, see
+    /// `RunConditions`: at rest, or where the file's first measured point is if that is more
+    /// than 10 mm from the untwisted robot's end effector).
+    #[arg(long, value_enum)]
+    pub start: Option<StartArg>,
+    /// track --attractor: a nozzle the end effector can press (default: the ADL task's for a
+    /// file named `adl…`, whose run pressed one, from 74 s to 104 s; else none).
+    #[arg(long, value_enum)]
+    pub nozzle: Option<NozzleArg>,
     /// track --attractor --nozzle adl: the centre of the nozzle's cap at rest, mm (default: the
     /// plant file's `[calibration] nozzle_centre_m`, else (5, 150)).
     #[arg(long, value_name = "X,Y", value_delimiter = ',')]
@@ -432,6 +572,8 @@ pub struct TrackReport {
     pub gains: Option<GainsArg>,
     /// Where the robot started (attractor mode; an actuation replay starts at rest).
     pub start: StartArg,
+    /// The conditions of an attractor run, and which of them the file decided.
+    pub conditions: Option<RunConditions>,
     /// The rest pose used: `plant` (its own) or `measured` (the file's first measured pose;
     /// `effects` then holds the moved rest-strain offsets).
     pub rest_pose: RestPoseArg,
@@ -520,13 +662,17 @@ pub struct TrackRun {
 /// # Errors
 /// Bad options or input files, or a failed simulation.
 pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
-    // The nozzle is the run's rig, so a `--compare` plant presses the same one.
+    // The conditions and the nozzle are the run's, so a `--compare` plant has the same ones.
     let plant = load_plant(&args.track.plant)?;
-    let nozzle = nozzle_of(&args.track, &plant)?;
-    let mut run = simulate_on(args, &args.track.plant, &plant, nozzle)?;
+    let conditions = run_conditions(args)?;
+    let nozzle_arg = conditions
+        .as_ref()
+        .map_or(args.track.nozzle.unwrap_or(NozzleArg::None), |c| c.nozzle);
+    let nozzle = nozzle_of(&args.track, nozzle_arg, &plant)?;
+    let mut run = simulate_on(args, &args.track.plant, &plant, conditions.as_ref(), nozzle)?;
     if let Some(other) = &args.track.compare {
         let compared = load_plant(other)
-            .and_then(|plant| simulate_on(args, other, &plant, nozzle))
+            .and_then(|plant| simulate_on(args, other, &plant, conditions.as_ref(), nozzle))
             .with_context(|| format!("--compare {other}"))?;
         run.report.comparison = Some(TrackComparison::of(&run.report, &compared.report));
         run.compared = Some(Box::new(compared));
@@ -534,15 +680,42 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     Ok(run)
 }
 
-/// The nozzle of `--nozzle` (None without one): the ADL task's push button, its cap centred at
+/// The conditions of an `--attractor` run ([`RunConditions::of`]; None for an `--actuation`
+/// replay).
+///
+/// # Errors
+/// An unreadable file, a payload out of range, or a rest pose the model cannot compute.
+pub fn run_conditions(args: &ExperimentArgs) -> anyhow::Result<Option<RunConditions>> {
+    let t = &args.track;
+    let Some(path) = t.attractor.as_deref() else {
+        return Ok(None);
+    };
+    let curves = LongCurves::read(path)?;
+    let params = with_payload(t.end_effector.resolve(false).params(), payload_kg(t)?);
+    RunConditions::of(args, path, &curves, &params).map(Some)
+}
+
+/// `--payload-kg`, checked.
+fn payload_kg(t: &TrackArgs) -> anyhow::Result<f64> {
+    if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
+        bail!("--payload-kg {}: must be in [0, 1] kg", t.payload_kg);
+    }
+    Ok(t.payload_kg)
+}
+
+/// The nozzle `nozzle` (None for none): the ADL task's push button, its cap centred at
 /// `--nozzle-centre-mm` if given, else where `plant`'s `[calibration]` says the run's nozzle
 /// was (`nozzle_centre_m`, fitted by `fit-plant`), else at the task's (5, 150) mm.
 ///
 /// # Errors
 /// A centre without `--nozzle adl`, a malformed or unusable centre, or a nozzle on an
 /// `--actuation` replay.
-pub fn nozzle_of(t: &TrackArgs, plant: &PlantEffects) -> anyhow::Result<Option<ButtonConfig>> {
-    let nozzle = match (t.nozzle, t.nozzle_centre_mm.as_deref()) {
+pub fn nozzle_of(
+    t: &TrackArgs,
+    nozzle: NozzleArg,
+    plant: &PlantEffects,
+) -> anyhow::Result<Option<ButtonConfig>> {
+    let nozzle = match (nozzle, t.nozzle_centre_mm.as_deref()) {
         (NozzleArg::None, None) => None,
         (NozzleArg::None, Some(_)) => bail!("--nozzle-centre-mm needs --nozzle adl"),
         (NozzleArg::Adl, c) => {
@@ -574,6 +747,7 @@ fn simulate_on(
     args: &ExperimentArgs,
     plant_arg: &str,
     plant_effects: &PlantEffects,
+    conditions: Option<&RunConditions>,
     nozzle: Option<ButtonConfig>,
 ) -> anyhow::Result<TrackRun> {
     let t = &args.track;
@@ -583,16 +757,21 @@ fn simulate_on(
         Some(w) => bail!("--rms-window {w:?}: give START,END seconds with START < END"),
     };
     let end_effector = t.end_effector.resolve(t.actuation.is_some());
-    if !(t.payload_kg.is_finite() && (0.0..=1.0).contains(&t.payload_kg)) {
-        bail!("--payload-kg {}: must be in [0, 1] kg", t.payload_kg);
-    }
-    let params = with_payload(end_effector.params(), t.payload_kg);
+    let params = with_payload(end_effector.params(), payload_kg(t)?);
     let plant_name = plant_arg.to_string();
-    match (&t.attractor, &t.actuation) {
-        (Some(path), None) => {
+    match (&t.attractor, &t.actuation, conditions) {
+        (Some(path), None, Some(c)) => {
             let curves = LongCurves::read(path)?;
-            if t.rest_pose == RestPoseArg::Measured && t.start == StartArg::Measured {
-                bail!("--rest-pose measured is for a run that began at rest, not --start measured");
+            if t.rest_pose == RestPoseArg::Measured && c.start == StartArg::Measured {
+                bail!(
+                    "--rest-pose measured is for a run that began at rest, not --start measured{}",
+                    if c.from_file.contains(&"start") {
+                        " (the run's start, its first measured point being more than 10 mm from \
+                         rest; --start rest to start it at rest)"
+                    } else {
+                        ""
+                    }
+                );
             }
             let (effects, rest_pose) =
                 t.rest_pose
@@ -604,10 +783,10 @@ fn simulate_on(
                 &curves,
                 &mut plant,
                 params,
-                args.gains.gains()?,
+                c.gains.gains()?,
                 rate,
                 &FollowOptions {
-                    start: t.start,
+                    start: c.start,
                     window,
                     nozzle,
                 },
@@ -626,7 +805,7 @@ fn simulate_on(
                 / tail.len().max(1) as f64;
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v7",
+                    schema: "softbci.track.v8",
                     mode: "attractor",
                     input: path.display().to_string(),
                     followed: Some(stem),
@@ -634,8 +813,9 @@ fn simulate_on(
                     effects,
                     end_effector,
                     payload_kg: t.payload_kg,
-                    gains: Some(args.gains),
-                    start: t.start,
+                    gains: Some(c.gains),
+                    start: c.start,
+                    conditions: Some(c.clone()),
                     rest_pose,
                     rest_pose_option: t.rest_pose,
                     rate_hz: rate,
@@ -655,8 +835,8 @@ fn simulate_on(
                 compared: None,
             })
         }
-        (None, Some(path)) => {
-            if t.start != StartArg::Rest {
+        (None, Some(path), _) => {
+            if t.start == Some(StartArg::Measured) {
                 bail!(
                     "--start measured is for --attractor runs; an --actuation replay starts at rest"
                 );
@@ -671,7 +851,7 @@ fn simulate_on(
             let t1 = run.t_secs[run.t_secs.len() - 1];
             Ok(TrackRun {
                 report: TrackReport {
-                    schema: "softbci.track.v7",
+                    schema: "softbci.track.v8",
                     mode: "actuation",
                     input: path.display().to_string(),
                     followed: None,
@@ -681,6 +861,7 @@ fn simulate_on(
                     payload_kg: t.payload_kg,
                     gains: None,
                     start: StartArg::Rest,
+                    conditions: None,
                     rest_pose,
                     rest_pose_option: t.rest_pose,
                     rate_hz: (run.t_secs.len() - 1) as f64 / (t1 - t0),
@@ -700,8 +881,9 @@ fn simulate_on(
                 compared: None,
             })
         }
-        (None, None) => bail!("track needs --attractor FILE or --actuation FILE"),
-        (Some(_), Some(_)) => bail!("give one of --attractor and --actuation"),
+        (None, None, _) => bail!("track needs --attractor FILE or --actuation FILE"),
+        (Some(_), Some(_), _) => bail!("give one of --attractor and --actuation"),
+        (Some(_), None, None) => bail!("an --attractor run needs its conditions"),
     }
 }
 
@@ -833,6 +1015,9 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             r.t_end_secs - r.t_start_secs,
             r.plant
         ),
+    }
+    if let Some(line) = r.conditions.as_ref().and_then(RunConditions::describe) {
+        println!("{line}");
     }
     if let Some([before, after]) = r.rows_without_command
         && before + after > 0
@@ -1020,21 +1205,22 @@ mod tests {
         let file = robot_data().join("adl_20231031_203004.csv");
         let base = format!("x track --attractor {} --start measured", file.display());
         let placed = parse_plant("[calibration]\nnozzle_centre_m = [0.004, 0.146]\n").unwrap();
-        let centre = |extra: &str, plant: &PlantEffects| {
-            nozzle_of(&args(&format!("{base} {extra}")).track, plant)
-                .unwrap()
-                .map(|b| b.centre_m)
+        let nozzle = |extra: &str, plant: &PlantEffects| {
+            let a = args(&format!("{base} {extra}"));
+            let c = run_conditions(&a).unwrap().unwrap();
+            nozzle_of(&a.track, c.nozzle, plant).unwrap()
         };
+        let centre = |extra: &str, plant: &PlantEffects| nozzle(extra, plant).map(|b| b.centre_m);
         let nominal = PlantEffects::default();
-        assert_eq!(centre("", &placed), None);
+        assert_eq!(centre("--nozzle none", &placed), None);
+        // The ADL run pressed a nozzle, so its file has one unless told otherwise.
+        assert_eq!(centre("", &placed), Some([0.004, 0.146]));
         assert_eq!(centre("--nozzle adl", &nominal), Some([0.005, 0.150]));
         assert_eq!(centre("--nozzle adl", &placed), Some([0.004, 0.146]));
         let given = centre("--nozzle adl --nozzle-centre-mm 6,147", &placed).unwrap();
         assert!((given[0] - 0.006).abs() < 1e-15 && (given[1] - 0.147).abs() < 1e-15);
         // The rest of the button is the task's.
-        let b = nozzle_of(&args(&format!("{base} --nozzle adl")).track, &placed)
-            .unwrap()
-            .unwrap();
+        let b = nozzle("--nozzle adl", &placed).unwrap();
         assert_eq!(
             b,
             ButtonConfig {
@@ -1165,7 +1351,7 @@ mod tests {
         );
         let report: serde_json::Value =
             serde_json::from_str(&read(dir.join("report.json"))).unwrap();
-        assert_eq!(report["schema"], "softbci.track.v7");
+        assert_eq!(report["schema"], "softbci.track.v8");
         assert_eq!(report["comparison"]["plant"], "nominal");
         assert!((report["comparison"]["closer_by"].as_f64().unwrap() - n / f).abs() < 1e-9);
         let _ = std::fs::remove_dir_all(&dir);
@@ -1252,6 +1438,93 @@ mod tests {
             )),
             "{printed}"
         );
+    }
+
+    #[test]
+    fn a_followed_run_gets_the_conditions_of_its_experiment_unless_the_command_line_says() {
+        let data = robot_data();
+        let conditions = |file: &Path, extra: &str| {
+            run_conditions(&args(&format!(
+                "x track --attractor {} {extra}",
+                file.display()
+            )))
+            .unwrap()
+            .unwrap()
+        };
+        // The ADL run: the launch file's gains, its nozzle, and (logged 379 s into its session,
+        // the end effector 55 mm from rest) the measured start.
+        let adl_file = data.join("adl_20231031_203004.csv");
+        let adl = conditions(&adl_file, "");
+        assert_eq!(
+            (adl.gains, adl.start, adl.nozzle, adl.adl_run),
+            (GainsArg::Run, StartArg::Measured, NozzleArg::Adl, true)
+        );
+        assert_eq!(adl.from_file, ["gains", "start", "nozzle"]);
+        let from_rest = adl.first_point_from_rest_mm.unwrap();
+        assert!((40.0..70.0).contains(&from_rest), "{from_rest}");
+        let line = adl.describe().unwrap();
+        for part in ["ADL run", "--gains run", "--nozzle adl", "--start measured"] {
+            assert!(line.contains(part), "{part}: {line}");
+        }
+        // The privileged baseline: the setpoint runs' 300·I N/m, from rest, nothing to press.
+        let privileged = conditions(&data.join("privileged_20231030_181558.csv"), "");
+        assert_eq!(
+            (privileged.gains, privileged.start, privileged.nozzle),
+            (GainsArg::Isotropic, StartArg::Rest, NozzleArg::None)
+        );
+        let at = privileged.first_point_from_rest_mm.unwrap();
+        assert!(at < AT_REST_WITHIN_M * 1e3, "{at}");
+        // What the command line gives stays as given, and the rest is still the file's.
+        let told = conditions(&adl_file, "--gains paper --start rest");
+        assert_eq!(
+            (told.gains, told.start, told.nozzle),
+            (GainsArg::Paper, StartArg::Rest, NozzleArg::Adl)
+        );
+        assert_eq!(told.from_file, ["nozzle"]);
+        let all = conditions(&adl_file, "--gains run --start measured --nozzle adl");
+        assert!(all.from_file.is_empty() && all.describe().is_none());
+        // The name says the experiment, the first point says the start: the ADL file under
+        // another name is a setpoint run that still starts where it was measured, and the
+        // privileged file named `adl…` an ADL run from rest.
+        let dir = std::env::temp_dir().join(format!("softbci-conditions-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let renamed = dir.join("bci_20231031_203004.csv");
+        std::fs::copy(&adl_file, &renamed).unwrap();
+        let bci = conditions(&renamed, "");
+        assert_eq!(
+            (bci.gains, bci.start, bci.nozzle, bci.adl_run),
+            (
+                GainsArg::Isotropic,
+                StartArg::Measured,
+                NozzleArg::None,
+                false
+            )
+        );
+        let named_adl = dir.join("ADL_privileged.csv");
+        std::fs::copy(data.join("privileged_20231030_181558.csv"), &named_adl).unwrap();
+        let p = conditions(&named_adl, "");
+        assert_eq!(
+            (p.gains, p.start, p.nozzle),
+            (GainsArg::Run, StartArg::Rest, NozzleArg::Adl)
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+        // The default run is the explicit one, sample for sample, on both plants.
+        let base = format!(
+            "x track --attractor {} --plant fitted --compare nominal",
+            adl_file.display()
+        );
+        let default = simulate(&args(&base)).unwrap();
+        let explicit = simulate(&args(&format!(
+            "{base} --gains run --start measured --nozzle adl"
+        )))
+        .unwrap();
+        assert_eq!(default.samples, explicit.samples);
+        let (d, e) = (default.compared.unwrap(), explicit.compared.unwrap());
+        assert_eq!(d.samples, e.samples);
+        assert_eq!(default.report.conditions.unwrap().from_file.len(), 3);
+        // A zero at the first pose is for a run that began at rest; this one did not.
+        let e = refused(&format!("{} --rest-pose measured", base));
+        assert!(e.contains("--start rest") && e.contains("10 mm"), "{e}");
     }
 
     #[test]
@@ -1552,7 +1825,7 @@ mod tests {
                 .map(|s| s.ee.y_m)
                 .fold(f64::NEG_INFINITY, f64::max)
         };
-        let free = simulate(&args(&line(""))).unwrap();
+        let free = simulate(&args(&line("--nozzle none"))).unwrap();
         let pressed = simulate(&args(&line("--nozzle adl"))).unwrap();
         let moved = simulate(&args(&line("--nozzle adl --nozzle-centre-mm 5.5,145.5"))).unwrap();
         assert!(deepest(&free) > 0.160, "{}", deepest(&free));
@@ -1569,7 +1842,7 @@ mod tests {
             pressed.samples[..before(&pressed)]
         );
         for bad in [
-            "--nozzle-centre-mm 5,150",
+            "--nozzle none --nozzle-centre-mm 5,150",
             "--nozzle adl --nozzle-centre-mm 5",
         ] {
             let e = refused(&line(bad));
