@@ -164,8 +164,8 @@ pub struct ExperimentArgs {
     pub sequence: String,
     /// The controller's gains: for `adl`, its stiffness (default `paper`); for `track
     /// --attractor`, the gains the run is followed with (default: the run's own, see
-    /// `RunConditions`: `run`, the launch file's, for a file named `adl…`, else `isotropic`,
-    /// the 300·I N/m of the BCI study's setpoint runs).
+    /// `RunConditions`: `run`, the launch file's, for an ADL run (a file named `adl…` or
+    /// `…hairspray…`), else `isotropic`, the 300·I N/m of the BCI study's setpoint runs).
     #[arg(long, value_enum)]
     pub gains: Option<GainsArg>,
     /// ADL: who sets the stiffness (`participant`: BMI-chosen presets; `paper`: fixed `--gains`).

@@ -241,7 +241,7 @@ pub const AT_REST_WITHIN_M: f64 = 0.010;
 /// else as the file's run had them.
 ///
 /// The BMI study's files say which experiment they are in their name (`data/robot/README.md`:
-/// `privileged_…`, `adl_…`), and its experiments differ in the controller and the rig:
+/// `privileged_…`, `adl_…`; the paper's plot scripts call the ADL run `hairspray`), and its experiments differ in the controller and the rig:
 /// - gains: `run` (the launch file's R(75°) diag(500, 200) N/m) for an ADL run, the 300·I N/m
 ///   of the setpoint experiments (`isotropic`: the privileged baseline and the BCI runs,
 ///   `spec/bmi-pipeline.md`) otherwise. For the ADL run the data README names the paper's
@@ -261,7 +261,8 @@ pub struct RunConditions {
     pub start: StartArg,
     /// What the end effector can press.
     pub nozzle: NozzleArg,
-    /// Whether the file's name marks it as an ADL run (`adl…`).
+    /// Whether the file's name marks it as an ADL run (`adl…`, or `…hairspray…` as the paper's
+    /// plot scripts name it).
     pub adl_run: bool,
     /// The file's first measured end-effector point's distance from the untwisted robot's end
     /// effector, mm (None without a measured end effector).
@@ -283,9 +284,10 @@ impl RunConditions {
         params: &HsaParams,
     ) -> anyhow::Result<Self> {
         let t = &args.track;
-        let adl_run = path
-            .file_name()
-            .is_some_and(|n| n.to_string_lossy().to_ascii_lowercase().starts_with("adl"));
+        let adl_run = path.file_name().is_some_and(|n| {
+            let n = n.to_string_lossy().to_ascii_lowercase();
+            n.starts_with("adl") || n.contains("hairspray")
+        });
         let first_point_from_rest_mm = match curves.first_end_effector() {
             Some(p) => {
                 let rest = PlantEffects::default()
@@ -336,9 +338,9 @@ impl RunConditions {
             return None;
         }
         let run = if self.adl_run {
-            "an ADL run (the file's name starts with `adl`)"
+            "an ADL run (the file's name starts with `adl` or has `hairspray`)"
         } else {
-            "a setpoint run (the file's name does not start with `adl`)"
+            "a setpoint run (the file's name neither starts with `adl` nor has `hairspray`)"
         };
         let mut parts = Vec::new();
         if self.from_file.contains(&"gains") {
@@ -403,8 +405,8 @@ pub struct TrackArgs {
     /// than 10 mm from the untwisted robot's end effector).
     #[arg(long, value_enum)]
     pub start: Option<StartArg>,
-    /// track --attractor: a nozzle the end effector can press (default: the ADL task's for a
-    /// file named `adl…`, whose run pressed one, from 74 s to 104 s; else none).
+    /// track --attractor: a nozzle the end effector can press (default: the ADL task's for an
+    /// ADL run, a file named `adl…` or `…hairspray…`, whose run pressed one; else none).
     #[arg(long, value_enum)]
     pub nozzle: Option<NozzleArg>,
     /// track --attractor --nozzle adl: the centre of the nozzle's cap at rest, mm (default: the
@@ -1500,13 +1502,16 @@ mod tests {
                 false
             )
         );
-        let named_adl = dir.join("ADL_privileged.csv");
-        std::fs::copy(data.join("privileged_20231030_181558.csv"), &named_adl).unwrap();
-        let p = conditions(&named_adl, "");
-        assert_eq!(
-            (p.gains, p.start, p.nozzle),
-            (GainsArg::Run, StartArg::Rest, NozzleArg::Adl)
-        );
+        for name in ["ADL_privileged.csv", "run_hairspray_2.csv"] {
+            let named_adl = dir.join(name);
+            std::fs::copy(data.join("privileged_20231030_181558.csv"), &named_adl).unwrap();
+            let p = conditions(&named_adl, "");
+            assert_eq!(
+                (p.gains, p.start, p.nozzle),
+                (GainsArg::Run, StartArg::Rest, NozzleArg::Adl),
+                "{name}"
+            );
+        }
         std::fs::remove_dir_all(&dir).unwrap();
         // The default run is the explicit one, sample for sample, on both plants.
         let base = format!(
