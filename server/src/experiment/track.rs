@@ -843,6 +843,12 @@ fn simulate_on(
                     "--start measured is for --attractor runs; an --actuation replay starts at rest"
                 );
             }
+            if let Some(g) = args.gains {
+                bail!(
+                    "--gains {} is for --attractor runs; an --actuation replay has no controller",
+                    crate::wire::name_of(&g)
+                );
+            }
             let run = TidyRun::read(path)?;
             let (effects, rest_pose) =
                 t.rest_pose
@@ -1571,6 +1577,16 @@ mod tests {
                 .display()
         ));
         assert!(e.contains("--start measured"), "{e}");
+        let e = refused(&format!(
+            "x track --actuation {} --gains run",
+            robot_data()
+                .join("iser-2023/20230925_113825_tidy.csv")
+                .display()
+        ));
+        assert!(
+            e.contains("--gains run") && e.contains("no controller"),
+            "{e}"
+        );
     }
 
     #[test]
