@@ -13,12 +13,12 @@
 //! starts at rest (q = q̇ = 0, φ = 0), or with `--start measured` (attractor mode) at rest where
 //! the file's first measured end-effector point is, for a run logged mid-session. `--nozzle adl`
 //! puts the ADL experiment's push button in the way. An attractor run's `--gains`, `--start` and
-//! `--nozzle`, where not given, are its experiment's ([`RunConditions`]); `--rest-pose measured` zeroes the plant at
-//! the file's first pose (`auto`, the default, does so for an open-loop replay when the plant
-//! file's `[calibration]` asks, as the fitted plant's does); `--rms-window` restricts the RMS to
-//! part of the run.
-//! `--end-effector none` is the robot without the 25 mm
-//! attachment, whose end effector is the platform's top surface (the iser-2023 runs).
+//! `--nozzle`, where not given, are its experiment's ([`RunConditions`]). `--rest-pose measured`
+//! zeroes the plant at the file's first pose (`auto`, the default, does so for an open-loop
+//! replay when the plant file's `[calibration]` asks, as the fitted plant's does);
+//! `--rms-window` restricts the RMS to part of the run. `--end-effector none` is the robot
+//! without the 25 mm attachment, whose end effector is the platform's top surface (the iser-2023
+//! runs).
 //!
 //! Writes `trace.csv`, `report.json` (no wall-clock data: the same arguments give the same
 //! file), and the figures `fig_track` (simulated vs measured x and y), `fig_xy`, `fig_q`,
@@ -241,7 +241,8 @@ pub const AT_REST_WITHIN_M: f64 = 0.010;
 /// else as the file's run had them.
 ///
 /// The BMI study's files say which experiment they are in their name (`data/robot/README.md`:
-/// `privileged_…`, `adl_…`; the paper's plot scripts call the ADL run `hairspray`), and its experiments differ in the controller and the rig:
+/// `privileged_…`, `adl_…`; the paper's plot scripts call the ADL run `hairspray`), and its
+/// experiments differ in the controller and the rig:
 /// - gains: `run` (the launch file's R(75°) diag(500, 200) N/m) for an ADL run, the 300·I N/m
 ///   of the setpoint experiments (`isotropic`: the privileged baseline and the BCI runs,
 ///   `spec/bmi-pipeline.md`) otherwise. For the ADL run the data README names the paper's
