@@ -20,6 +20,7 @@ use softbci_core::sim::servo::{BacklashConfig, CreepConfig, DYNAMIXEL_TICKS_PER_
 
 use super::ExperimentArgs;
 use super::robot_data::{LongCurves, TidyRun};
+use super::track::{RunConditions, StartArg};
 
 /// A fittable parameter: its plant-file key (`[j]` for one rod, none for both alike), bounds and
 /// start.
@@ -255,21 +256,24 @@ pub fn mean_zero(effects: &PlantEffects, runs: &[&TidyRun]) -> anyhow::Result<Pl
     Ok(out)
 }
 
-/// The plant `effects` (with the end-effector attachment) following a BMI-study run's
-/// attractor from rest under the isotropic BCI gains, as `softbci experiment track --attractor
-/// … --gains isotropic`: the trace and the RMS distance (m) to the measured end effector.
+/// The plant `effects` (with the end-effector attachment) following the closed-loop run `c`
+/// under its gains from its start, as `softbci experiment track --attractor …` does under the
+/// run's conditions: the trace and the RMS distance (m) to the measured end effector.
 ///
 /// # Errors
 /// A failed simulation, or a file without a measured end effector.
 pub fn closed_loop_track(
-    curves: &LongCurves,
+    c: &ClosedLoopTerm<'_>,
     effects: &PlantEffects,
 ) -> anyhow::Result<(Vec<TrackSample>, f64)> {
     let (samples, rms) = follow_bmi_run(
-        curves,
+        c.curves,
         effects,
-        ImpedanceGains::paper_bci(),
-        &super::track::FollowOptions::PLAIN,
+        c.gains,
+        &super::track::FollowOptions {
+            start: c.start,
+            ..super::track::FollowOptions::PLAIN
+        },
     )?;
     let Some(rms) = rms else {
         bail!("the run has no measured end effector");
@@ -303,8 +307,8 @@ fn follow_bmi_run(
 ///
 /// # Errors
 /// As [`closed_loop_track`].
-pub fn closed_loop_rms_m(curves: &LongCurves, effects: &PlantEffects) -> anyhow::Result<f64> {
-    Ok(closed_loop_track(curves, effects)?.1)
+pub fn closed_loop_rms_m(c: &ClosedLoopTerm<'_>, effects: &PlantEffects) -> anyhow::Result<f64> {
+    Ok(closed_loop_track(c, effects)?.1)
 }
 
 /// The contact stage of the fit: a BMI-study run that pressed a nozzle, followed from its
@@ -625,7 +629,7 @@ pub fn fit(
             s += replay_rms_m(r, e)?;
         }
         if let Some(c) = closed_loop {
-            s += c.weight * closed_loop_rms_m(c.curves, e)?;
+            s += c.weight * closed_loop_rms_m(&c, e)?;
         }
         if let Some(c) = &approach {
             s += approach_rms_m(c, e)?;
@@ -681,6 +685,24 @@ pub struct ClosedLoopTerm<'a> {
     pub curves: &'a LongCurves,
     /// How many runs it counts as in the mean, in (0, 100].
     pub weight: f64,
+    /// The controller's gains in the run.
+    pub gains: ImpedanceGains,
+    /// Where the run started.
+    pub start: StartArg,
+}
+
+impl<'a> ClosedLoopTerm<'a> {
+    /// A setpoint run of the BMI study that began at rest (the privileged baseline's
+    /// conditions: 300·I N/m, from rest), counted as `weight` runs.
+    #[must_use]
+    pub fn setpoint_run_from_rest(curves: &'a LongCurves, weight: f64) -> Self {
+        Self {
+            curves,
+            weight,
+            gains: ImpedanceGains::paper_bci(),
+            start: StartArg::Rest,
+        }
+    }
 }
 
 /// One run's RMS for the nominal and the fitted plant.
@@ -922,6 +944,32 @@ pub fn closed_loop_runs(dir: &Path) -> anyhow::Result<RunFolder> {
     Ok(RunFolder { runs, left_out })
 }
 
+/// The `--fit-closed-loop` run (None for `none`): its path, its curves and the conditions it
+/// is followed under, its run's as `track --attractor` takes them ([`RunConditions`]: for a
+/// setpoint run the 300·I N/m of the BMI study's setpoint experiments, from rest unless its
+/// first measured point is far from rest).
+///
+/// # Errors
+/// An unreadable file, or an ADL run (it pressed a nozzle, which this term does not simulate:
+/// `--fit-contact` takes it).
+pub fn closed_loop_of(arg: &str) -> anyhow::Result<Option<(String, LongCurves, RunConditions)>> {
+    if arg == "none" {
+        return Ok(None);
+    }
+    let path = Path::new(arg);
+    let context = || format!("--fit-closed-loop {arg}");
+    let curves = LongCurves::read(path).with_context(context)?;
+    let params = HsaParams::fpu_with_end_effector();
+    let c = RunConditions::given(path, &curves, &params, None, None, None).with_context(context)?;
+    if c.adl_run {
+        bail!(
+            "--fit-closed-loop {arg}: an ADL run (its file name says so) pressed a nozzle, \
+             which the closed-loop term does not simulate; give it as --fit-contact"
+        );
+    }
+    Ok(Some((arg.to_string(), curves, c)))
+}
+
 /// Runs `softbci experiment fit-plant`.
 ///
 /// # Errors
@@ -953,14 +1001,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         .filter(|(id, _)| *id != t.holdout)
         .map(|(_, r)| r)
         .collect();
-    let closed_loop = match t.fit_closed_loop.as_str() {
-        "none" => None,
-        path => Some((
-            path.to_string(),
-            LongCurves::read(Path::new(path))
-                .with_context(|| format!("--fit-closed-loop {path}"))?,
-        )),
-    };
+    let closed_loop = closed_loop_of(&t.fit_closed_loop)?;
     // The contact run: its approach counts in the plant's fit, its contact places the nozzle.
     let contact_run = match t.fit_contact.as_str() {
         "none" => None,
@@ -983,6 +1024,15 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             window,
         })
     });
+    let closed_term = match &closed_loop {
+        Some((_, curves, c)) => Some(ClosedLoopTerm {
+            curves,
+            weight: t.fit_closed_loop_weight,
+            gains: c.gains.gains()?,
+            start: c.start,
+        }),
+        None => None,
+    };
     let rest_pose = t.fit_zero.in_fit();
     let mut names = t.fit_params.clone();
     if rest_pose == RestPose::Measured && t.fit_params == DEFAULT_FIT_PARAMS.map(String::from) {
@@ -993,10 +1043,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     let (x, fit_report) = fit(
         &bounds,
         &train,
-        closed_loop.as_ref().map(|(_, c)| ClosedLoopTerm {
-            curves: c,
-            weight: t.fit_closed_loop_weight,
-        }),
+        closed_term,
         approach_term,
         rest_pose,
         Search {
@@ -1024,15 +1071,19 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             steps: None,
         });
     }
-    if let Some((path, c)) = &closed_loop {
+    if let (Some((path, curves, conditions)), Some(c)) = (&closed_loop, &closed_term) {
         let (fitted_samples, fitted_rms) = closed_loop_track(c, &effects)?;
         per_run.push(RunFit {
-            run: format!("{path} (closed loop, attachment)"),
+            run: format!(
+                "{path} (closed loop, attachment, gains {}, start {})",
+                crate::wire::name_of(&conditions.gains),
+                crate::wire::name_of(&conditions.start)
+            ),
             held_out: false,
             nominal_rms_mm: closed_loop_rms_m(c, &PlantEffects::default())? * 1e3,
             fitted_rms_mm: fitted_rms * 1e3,
             nominal_zeroed_rms_mm: None,
-            steps: super::track::compare_steps(c, &fitted_samples),
+            steps: super::track::compare_steps(curves, &fitted_samples),
         });
     }
     if let (Some(c), Some((path, ..))) = (&approach_term, &contact_run) {
@@ -1080,7 +1131,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         "# Fitted by `softbci experiment fit-plant` to the iser-2023 closed-loop runs except {} \
          (held out){}{}{}{}; see docs/plant.md.\n",
         t.holdout,
-        closed_loop.as_ref().map_or(String::new(), |(p, _)| {
+        closed_loop.as_ref().map_or(String::new(), |(p, ..)| {
             let w = t.fit_closed_loop_weight;
             let weight = if w == 1.0 {
                 String::new()
@@ -1203,7 +1254,11 @@ mod tests {
                 + "endeffector_x,0,0\nendeffector_x,12,0\nendeffector_y,0,135\nendeffector_y,12,135\n"),
         )
         .unwrap();
-        let (samples, _) = closed_loop_track(&unmeasured, &truth).unwrap();
+        let (samples, _) = closed_loop_track(
+            &ClosedLoopTerm::setpoint_run_from_rest(&unmeasured, 1.0),
+            &truth,
+        )
+        .unwrap();
         for (axis, of) in [("x", 0), ("y", 1)] {
             for s in samples.iter().step_by(5) {
                 let v = [s.ee.x_m, s.ee.y_m][of] * 1e3;
@@ -1215,12 +1270,7 @@ mod tests {
         let (x, _) = fit(&bounds, &[&run], None, None, RestPose::Plant, search(2, 10)).unwrap();
         assert!((x[0] - 0.17).abs() < 0.01, "{x:?}");
         // With the closed loop the servo's comes out too: only a delay in the loop slows it.
-        let term = |weight| {
-            Some(ClosedLoopTerm {
-                curves: &curves,
-                weight,
-            })
-        };
+        let term = |weight| Some(ClosedLoopTerm::setpoint_run_from_rest(&curves, weight));
         let (x, _) = fit(
             &bounds,
             &[&run],
@@ -1241,7 +1291,11 @@ mod tests {
         let nominal = PlantEffects::default();
         let (replay, closed) = (
             replay_rms_m(&run, &nominal).unwrap(),
-            closed_loop_rms_m(&curves, &nominal).unwrap(),
+            closed_loop_rms_m(
+                &ClosedLoopTerm::setpoint_run_from_rest(&curves, 1.0),
+                &nominal,
+            )
+            .unwrap(),
         );
         let (_, at_start) = fit(
             &bounds,
@@ -1420,6 +1474,45 @@ mod tests {
             }
         }
         LongCurves::parse(&text).unwrap()
+    }
+
+    #[test]
+    fn the_closed_loop_run_is_followed_under_its_experiment_s_conditions_and_an_adl_run_is_refused()
+    {
+        use super::super::GainsArg;
+        let data = crate::test_kit::shared_dir().join("data/robot");
+        let privileged = data.join("privileged_20231030_181558.csv");
+        let (_, curves, c) = closed_loop_of(&privileged.display().to_string())
+            .unwrap()
+            .unwrap();
+        assert_eq!((c.gains, c.start), (GainsArg::Isotropic, StartArg::Rest));
+        // What the fit has always followed it under: 300·I N/m from rest.
+        let term = ClosedLoopTerm::setpoint_run_from_rest(&curves, 1.0);
+        assert_eq!(term.gains, c.gains.gains().unwrap());
+        assert!(closed_loop_of("none").unwrap().is_none());
+        // The ADL run pressed a nozzle: it belongs in --fit-contact, not here.
+        let adl = data.join("adl_20231031_203004.csv");
+        let e = format!(
+            "{:#}",
+            closed_loop_of(&adl.display().to_string()).unwrap_err()
+        );
+        assert!(
+            e.contains("--fit-closed-loop") && e.contains("--fit-contact"),
+            "{e}"
+        );
+        // A setpoint run logged mid-session starts where it was measured.
+        let dir = std::env::temp_dir().join(format!("softbci-closed-loop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let renamed = dir.join("bci_20231031_203004.csv");
+        std::fs::copy(&adl, &renamed).unwrap();
+        let (_, _, c) = closed_loop_of(&renamed.display().to_string())
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            (c.gains, c.start),
+            (GainsArg::Isotropic, StartArg::Measured)
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

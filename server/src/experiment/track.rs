@@ -285,6 +285,22 @@ impl RunConditions {
         params: &HsaParams,
     ) -> anyhow::Result<Self> {
         let t = &args.track;
+        Self::given(path, curves, params, args.gains, t.start, t.nozzle)
+    }
+
+    /// The conditions of following `path` (read as `curves`) for a robot of `params`, with
+    /// `gains`, `start` and `nozzle` where given and the file's run's where not.
+    ///
+    /// # Errors
+    /// A rest pose the nominal model cannot compute.
+    pub fn given(
+        path: &Path,
+        curves: &LongCurves,
+        params: &HsaParams,
+        gains: Option<GainsArg>,
+        start: Option<StartArg>,
+        nozzle: Option<NozzleArg>,
+    ) -> anyhow::Result<Self> {
         let adl_run = path.file_name().is_some_and(|n| {
             let n = n.to_string_lossy().to_ascii_lowercase();
             n.starts_with("adl") || n.contains("hairspray")
@@ -299,7 +315,7 @@ impl RunConditions {
             None => None,
         };
         let mut from_file = Vec::new();
-        let gains = args.gains.unwrap_or_else(|| {
+        let gains = gains.unwrap_or_else(|| {
             from_file.push("gains");
             if adl_run {
                 GainsArg::Run
@@ -307,14 +323,14 @@ impl RunConditions {
                 GainsArg::Isotropic
             }
         });
-        let start = t.start.unwrap_or_else(|| {
+        let start = start.unwrap_or_else(|| {
             from_file.push("start");
             match first_point_from_rest_mm {
                 Some(d) if d > AT_REST_WITHIN_M * 1e3 => StartArg::Measured,
                 _ => StartArg::Rest,
             }
         });
-        let nozzle = t.nozzle.unwrap_or_else(|| {
+        let nozzle = nozzle.unwrap_or_else(|| {
             from_file.push("nozzle");
             if adl_run {
                 NozzleArg::Adl
