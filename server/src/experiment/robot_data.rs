@@ -318,17 +318,28 @@ impl TidyRun {
             .find_map(|(_, p)| *p)
     }
 
-    /// True if a data row of the tidy text has a twist command: a closed-loop run that can be
-    /// replayed (the system-identification runs have none).
+    /// True if a data row of the tidy text has a twist command in either column: a closed-loop
+    /// run, for [`TidyRun::parse`] to replay or, if a column is missing or its commands are
+    /// incomplete, to refuse with the line named (the system-identification runs have no
+    /// command at all). Either column counts, so a damaged run is refused, not left out as if
+    /// it were a system-identification run.
     pub fn has_twist_commands(text: &str) -> bool {
         let mut lines = text.lines();
         let Some(header) = lines.next() else {
             return false;
         };
-        let Some(k) = header.split(',').position(|c| c.trim() == "phi_goal_1_rad") else {
-            return false;
-        };
-        lines.any(|l| l.split(',').nth(k).is_some_and(|v| !v.trim().is_empty()))
+        let columns: Vec<usize> = header
+            .split(',')
+            .enumerate()
+            .filter(|(_, c)| matches!(c.trim(), "phi_goal_1_rad" | "phi_goal_2_rad"))
+            .map(|(k, _)| k)
+            .collect();
+        lines.any(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            columns
+                .iter()
+                .any(|&k| cells.get(k).is_some_and(|v| !v.trim().is_empty()))
+        })
     }
 
     /// The twist commands as `(t_s, φ)` rows for [`softbci_core::sim::effects::replay_actuation`].
@@ -489,5 +500,15 @@ mod tests {
         assert!(TidyRun::has_twist_commands(&text));
         assert!(!TidyRun::has_twist_commands(&format!("{head}0,,,-1,111\n")));
         assert!(!TidyRun::has_twist_commands("t_s,ee_x_mm\n0,1\n"));
+        // Commands in the second column only still make a closed-loop run, which the parser
+        // then refuses naming the line, rather than one left out as a system identification.
+        let second_only = format!("{head}0,,1,-1,111\n0.025,,1,-1,111\n");
+        assert!(TidyRun::has_twist_commands(&second_only));
+        let e = format!("{:#}", TidyRun::parse(&second_only).unwrap_err());
+        assert!(e.contains("phi_goal_1_rad"), "{e}");
+        let one_column = "t_s,phi_goal_2_rad,ee_x_mm,ee_y_mm\n0,1,1,110\n";
+        assert!(TidyRun::has_twist_commands(one_column));
+        let e = format!("{:#}", TidyRun::parse(one_column).unwrap_err());
+        assert!(e.contains("phi_goal_1_rad"), "{e}");
     }
 }
