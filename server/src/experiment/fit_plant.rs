@@ -351,16 +351,12 @@ pub fn approach_window(arg: &str, contact_start: f64) -> anyhow::Result<Option<[
         .map_err(|e| {
             anyhow::anyhow!("--fit-contact-approach {arg}: {e}; give START,END or none")
         })?;
-    let &[a, b] = v.as_slice() else {
-        bail!(
+    let [a, b] = match v.as_slice() {
+        &[a, b] if a.is_finite() && b.is_finite() && 0.0 <= a && a < b => [a, b],
+        _ => bail!(
             "--fit-contact-approach {arg}: give START,END seconds with 0 <= START < END, or none"
-        );
+        ),
     };
-    if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
-        bail!(
-            "--fit-contact-approach {arg}: give START,END seconds with 0 <= START < END, or none"
-        );
-    }
     if b > contact_start {
         bail!(
             "--fit-contact-approach {arg}: must end by {contact_start} s, where \
@@ -691,6 +687,7 @@ pub struct ClosedLoopTerm<'a> {
     pub start: StartArg,
 }
 
+#[cfg(test)]
 impl<'a> ClosedLoopTerm<'a> {
     /// A setpoint run of the BMI study that began at rest (the privileged baseline's
     /// conditions: 300·I N/m, from rest), counted as `weight` runs.
@@ -1244,28 +1241,14 @@ mod tests {
         let run = synthetic(&truth.for_open_loop_replay());
         // A closed loop of the same robot over two setpoints, its end effector logged at 10 Hz
         // (the replay delay does not act in it).
-        let mut text = String::from(
-            "curve,t_s,value_mm\n\
-             setpoint_x,0,15\nsetpoint_x,6,15\nsetpoint_x,6,-10\nsetpoint_x,12,-10\n\
-             setpoint_y,0,150\nsetpoint_y,6,150\nsetpoint_y,6,145\nsetpoint_y,12,145\n",
-        );
-        let unmeasured = LongCurves::parse(
-            &(text.clone()
-                + "endeffector_x,0,0\nendeffector_x,12,0\nendeffector_y,0,135\nendeffector_y,12,135\n"),
-        )
-        .unwrap();
-        let (samples, _) = closed_loop_track(
-            &ClosedLoopTerm::setpoint_run_from_rest(&unmeasured, 1.0),
-            &truth,
-        )
-        .unwrap();
-        for (axis, of) in [("x", 0), ("y", 1)] {
-            for s in samples.iter().step_by(5) {
-                let v = [s.ee.x_m, s.ee.y_m][of] * 1e3;
-                text += &format!("endeffector_{axis},{},{v}\n", s.t_secs);
-            }
-        }
-        let curves = LongCurves::parse(&text).unwrap();
+        let head = "curve,t_s,value_mm\n\
+                    setpoint_x,0,15\nsetpoint_x,6,15\nsetpoint_x,6,-10\nsetpoint_x,12,-10\n\
+                    setpoint_y,0,150\nsetpoint_y,6,150\nsetpoint_y,6,145\nsetpoint_y,12,145\n";
+        let probe = unmeasured(head, [0.0, 135.0], 12.0);
+        let (samples, _) =
+            closed_loop_track(&ClosedLoopTerm::setpoint_run_from_rest(&probe, 1.0), &truth)
+                .unwrap();
+        let curves = measured_as(head, &samples);
         // The replay alone fixes its dead time and says nothing of the servo's own.
         let (x, _) = fit(&bounds, &[&run], None, None, RestPose::Plant, search(2, 10)).unwrap();
         assert!((x[0] - 0.17).abs() < 0.01, "{x:?}");
@@ -1463,6 +1446,17 @@ mod tests {
         assert_eq!(m.shear_stiffness_scale, [0.5, 0.5]);
     }
 
+    /// The long-format run `head` (its attractor or setpoint curves) with its end effector held
+    /// at `at_mm` until `end_secs`: a run to simulate before its end effector is known.
+    fn unmeasured(head: &str, at_mm: [f64; 2], end_secs: f64) -> LongCurves {
+        let [x, y] = at_mm;
+        LongCurves::parse(&format!(
+            "{head}endeffector_x,0,{x}\nendeffector_x,{end_secs},{x}\n\
+             endeffector_y,0,{y}\nendeffector_y,{end_secs},{y}\n"
+        ))
+        .unwrap()
+    }
+
     /// The long-format run `head` (its attractor curves) with `samples`' end effector, every
     /// fifth sample, as its measured end effector.
     fn measured_as(head: &str, samples: &[TrackSample]) -> LongCurves {
@@ -1525,11 +1519,7 @@ mod tests {
         let head = "curve,t_s,value_mm\n\
                     attractor_x,0,-20\nattractor_x,12,10\nattractor_x,20,10\n\
                     attractor_y,0,145\nattractor_y,12,150\nattractor_y,20,150\n";
-        let unmeasured = LongCurves::parse(
-            &(head.to_string()
-                + "endeffector_x,0,-20\nendeffector_x,20,-20\nendeffector_y,0,145\nendeffector_y,20,145\n"),
-        )
-        .unwrap();
+        let unmeasured = unmeasured(head, [-20.0, 145.0], 20.0);
         let gains = super::super::GainsArg::Run.gains().unwrap();
         let probe = ContactTerm {
             curves: &unmeasured,
@@ -1602,11 +1592,7 @@ mod tests {
                     attractor_x,0,5\nattractor_x,22,5\n\
                     attractor_y,0,140\nattractor_y,6,140\nattractor_y,14,176\n\
                     attractor_y,18,176\nattractor_y,20,140\nattractor_y,22,140\n";
-        let unmeasured = LongCurves::parse(
-            &(head.to_string()
-                + "endeffector_x,0,5\nendeffector_x,22,5\nendeffector_y,0,140\nendeffector_y,22,140\n"),
-        )
-        .unwrap();
+        let unmeasured = unmeasured(head, [5.0, 140.0], 22.0);
         let gains = super::super::GainsArg::Run.gains().unwrap();
         let probe = ContactTerm {
             curves: &unmeasured,

@@ -273,21 +273,6 @@ pub struct RunConditions {
 }
 
 impl RunConditions {
-    /// The conditions of following `path` (read as `curves`) with `args`, for a robot of
-    /// `params` (end effector and payload as the run's).
-    ///
-    /// # Errors
-    /// A rest pose the nominal model cannot compute.
-    pub fn of(
-        args: &ExperimentArgs,
-        path: &Path,
-        curves: &LongCurves,
-        params: &HsaParams,
-    ) -> anyhow::Result<Self> {
-        let t = &args.track;
-        Self::given(path, curves, params, args.gains, t.start, t.nozzle)
-    }
-
     /// The conditions of following `path` (read as `curves`) for a robot of `params`, with
     /// `gains`, `start` and `nozzle` where given and the file's run's where not.
     ///
@@ -314,30 +299,26 @@ impl RunConditions {
             }
             None => None,
         };
+        let (run_gains, run_nozzle) = if adl_run {
+            (GainsArg::Run, NozzleArg::Adl)
+        } else {
+            (GainsArg::Isotropic, NozzleArg::None)
+        };
+        let run_start = match first_point_from_rest_mm {
+            Some(d) if d > AT_REST_WITHIN_M * 1e3 => StartArg::Measured,
+            _ => StartArg::Rest,
+        };
+        // Each option as given, else the run's, noting which the file decided.
+        fn or_run<T>(given: Option<T>, run: T, name: &'static str, from: &mut Vec<&str>) -> T {
+            given.unwrap_or_else(|| {
+                from.push(name);
+                run
+            })
+        }
         let mut from_file = Vec::new();
-        let gains = gains.unwrap_or_else(|| {
-            from_file.push("gains");
-            if adl_run {
-                GainsArg::Run
-            } else {
-                GainsArg::Isotropic
-            }
-        });
-        let start = start.unwrap_or_else(|| {
-            from_file.push("start");
-            match first_point_from_rest_mm {
-                Some(d) if d > AT_REST_WITHIN_M * 1e3 => StartArg::Measured,
-                _ => StartArg::Rest,
-            }
-        });
-        let nozzle = nozzle.unwrap_or_else(|| {
-            from_file.push("nozzle");
-            if adl_run {
-                NozzleArg::Adl
-            } else {
-                NozzleArg::None
-            }
-        });
+        let gains = or_run(gains, run_gains, "gains", &mut from_file);
+        let start = or_run(start, run_start, "start", &mut from_file);
+        let nozzle = or_run(nozzle, run_nozzle, "nozzle", &mut from_file);
         Ok(Self {
             gains,
             start,
@@ -699,8 +680,8 @@ pub fn simulate(args: &ExperimentArgs) -> anyhow::Result<TrackRun> {
     Ok(run)
 }
 
-/// The conditions of an `--attractor` run ([`RunConditions::of`]; None for an `--actuation`
-/// replay).
+/// The conditions of an `--attractor` run ([`RunConditions::given`] the command line's
+/// options; None for an `--actuation` replay).
 ///
 /// # Errors
 /// An unreadable file, a payload out of range, or a rest pose the model cannot compute.
@@ -711,7 +692,7 @@ pub fn run_conditions(args: &ExperimentArgs) -> anyhow::Result<Option<RunConditi
     };
     let curves = LongCurves::read(path)?;
     let params = with_payload(t.end_effector.resolve(false).params(), payload_kg(t)?);
-    RunConditions::of(args, path, &curves, &params).map(Some)
+    RunConditions::given(path, &curves, &params, args.gains, t.start, t.nozzle).map(Some)
 }
 
 /// `--payload-kg`, checked.
@@ -782,14 +763,17 @@ fn simulate_on(
         (Some(path), None, Some(c)) => {
             let curves = LongCurves::read(path)?;
             if t.rest_pose == RestPoseArg::Measured && c.start == StartArg::Measured {
+                let why = if c.from_file.contains(&"start") {
+                    format!(
+                        " (the run's start, its first measured point being more than {:.0} mm \
+                         from rest; --start rest to start it at rest)",
+                        AT_REST_WITHIN_M * 1e3
+                    )
+                } else {
+                    String::new()
+                };
                 bail!(
-                    "--rest-pose measured is for a run that began at rest, not --start measured{}",
-                    if c.from_file.contains(&"start") {
-                        " (the run's start, its first measured point being more than 10 mm from \
-                         rest; --start rest to start it at rest)"
-                    } else {
-                        ""
-                    }
+                    "--rest-pose measured is for a run that began at rest, not --start measured{why}"
                 );
             }
             let (effects, rest_pose) =
